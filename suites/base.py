@@ -1,11 +1,17 @@
-"""The Suite type: a standardized problem with its reference and metrics."""
+"""The Suite type (a standardized problem with its reference and metrics) and the shipped reference data."""
 
 from __future__ import annotations
 
+import hashlib
+import json
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from functools import cache
+from pathlib import Path
 
 import numpy as np
+
+REFERENCE_DIR = Path(__file__).resolve().parents[1] / "reference_data"
 
 
 @dataclass(frozen=True)
@@ -51,3 +57,19 @@ class Suite:
             if isinstance(problem, method.problem_types):
                 return problem
         raise TypeError(f"suite {self.name!r} has no formulation that {type(method).__name__} can integrate.")
+
+
+@cache
+def load_reference(name: str) -> dict:
+    """The shipped reference ``name`` (e.g. 'pendulum3d_chaotic') from reference_data/, its sha256 checked against the MANIFEST."""
+    path = REFERENCE_DIR / f"{name}.npz"
+    manifest = json.loads((REFERENCE_DIR / "MANIFEST.json").read_text())
+    if path.name not in manifest:
+        raise RuntimeError(f"{path}: no entry in reference_data/MANIFEST.json")
+    digest = hashlib.sha256(path.read_bytes()).hexdigest()
+    if digest != manifest[path.name]["sha256"]:
+        raise RuntimeError(f"{path}: sha256 {digest} does not match the MANIFEST's "
+                           f"{manifest[path.name]['sha256']}; regenerate with "
+                           f"{manifest[path.name]['generator']}")
+    with np.load(path) as data:
+        return {key: data[key] for key in data.files} | {"manifest": manifest[path.name]}

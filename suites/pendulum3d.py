@@ -24,10 +24,6 @@ a multiple of 1/320 can be compared.  The file's sha256 is checked on load.
 
 from __future__ import annotations
 
-import hashlib
-import json
-from functools import cache
-from pathlib import Path
 from types import SimpleNamespace
 
 import jax
@@ -36,10 +32,8 @@ import numpy as np
 
 from integrators import RigidBodyProblem, so3
 from suites import metrics
-from suites.base import Suite
+from suites.base import Suite, load_reference
 from suites.rigid_body import attitude_pose
-
-REFERENCE_DIR = Path(__file__).resolve().parents[1] / "reference_data"
 
 J = jnp.diag(jnp.array([0.13, 0.28, 0.17]))
 RHO, E3, MG = jnp.array([0.0, 0.0, 0.3]), jnp.array([0.0, 0.0, 1.0]), 9.81
@@ -84,22 +78,6 @@ def vertical_momentum(R, Pi):
 
 PROBLEM = RigidBodyProblem(J, potential, (("energy", energy), ("vertical_momentum", vertical_momentum)),
                            name="pendulum3d")
-
-
-@cache
-def load_reference(name: str) -> dict:
-    """The shipped reference ``name`` (e.g. 'pendulum3d_chaotic'), its sha256 checked against the MANIFEST."""
-    path = REFERENCE_DIR / f"{name}.npz"
-    manifest = json.loads((REFERENCE_DIR / "MANIFEST.json").read_text())
-    if path.name not in manifest:
-        raise RuntimeError(f"{path}: no entry in reference_data/MANIFEST.json")
-    digest = hashlib.sha256(path.read_bytes()).hexdigest()
-    if digest != manifest[path.name]["sha256"]:
-        raise RuntimeError(f"{path}: sha256 {digest} does not match the MANIFEST's "
-                           f"{manifest[path.name]['sha256']}; regenerate with "
-                           f"{manifest[path.name]['generator']}")
-    with np.load(path) as data:
-        return {key: data[key] for key in data.files} | {"manifest": manifest[path.name]}
 
 
 def _sample(ref: dict, times) -> tuple[np.ndarray, np.ndarray]:

@@ -8,12 +8,12 @@ import pytest
 
 import integrators
 from integrators import integrate, so3
-from suites import metrics, pendulum3d, runner
+from suites import base, metrics, pendulum3d, runner
 
 
 @pytest.mark.parametrize("name", ["pendulum3d_chaotic", "pendulum3d_regular"])
 def test_reference_is_consistent(name):
-    ref = pendulum3d.load_reference(name)
+    ref = base.load_reference(name)
     R, Pi = ref["R"], ref["Pi"]
     assert np.max(np.abs(np.einsum("kji,kjl->kil", R, R) - np.eye(3))) < 1e-14
     energy = np.asarray(jax.vmap(pendulum3d.energy)(R, Pi))
@@ -25,18 +25,18 @@ def test_reference_is_consistent(name):
 
 
 def test_reference_checksum_mismatch_fails_clearly(tmp_path, monkeypatch):
-    for f in pendulum3d.REFERENCE_DIR.iterdir():
+    for f in base.REFERENCE_DIR.iterdir():
         shutil.copy(f, tmp_path / f.name)
     data = bytearray((tmp_path / "pendulum3d_regular.npz").read_bytes())
     data[-10] ^= 0xFF
     (tmp_path / "pendulum3d_regular.npz").write_bytes(bytes(data))
-    monkeypatch.setattr(pendulum3d, "REFERENCE_DIR", tmp_path)
-    pendulum3d.load_reference.cache_clear()
+    monkeypatch.setattr(base, "REFERENCE_DIR", tmp_path)
+    base.load_reference.cache_clear()
     try:
         with pytest.raises(RuntimeError, match="sha256 .* does not match the MANIFEST"):
-            pendulum3d.load_reference("pendulum3d_regular")
+            base.load_reference("pendulum3d_regular")
     finally:
-        pendulum3d.load_reference.cache_clear()
+        base.load_reference.cache_clear()
 
 
 def test_reference_refuses_times_off_its_grid():

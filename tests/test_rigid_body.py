@@ -1,10 +1,13 @@
-"""The free rigid body reference: Jacobi elliptic functions against an independent tight DOP853 solve."""
+"""The free rigid body reference: Jacobi elliptic functions and the precession quadrature, against
+independent solves (tight DOP853, and the shipped extended-precision GBS solve of the default case)."""
 
+import jax
 import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from suites import rigid_body
+from integrators import so3
+from suites import base, rigid_body
 
 
 def _euler_dop853(J, Pi0, times):
@@ -29,6 +32,48 @@ def test_elliptic_solution_matches_a_tight_independent_solve(J, Pi0):
     np.testing.assert_allclose(rigid_body.body_momentum(times, J, Pi0), _euler_dop853(J, Pi0, times), atol=1e-10)
 
 
+def _matrix_form_dop853(J, R0, Pi0, times):
+    def rhs(t, y):
+        R, Pi = y[:9].reshape(3, 3), y[9:]
+        Omega = np.linalg.solve(J, Pi)
+        return np.concatenate([(R @ np.asarray(so3.hat(Omega))).ravel(), np.cross(Pi, Omega)])
+
+    sol = solve_ivp(rhs, (0, times[-1]), np.concatenate([R0.ravel(), Pi0]), method="DOP853", rtol=1e-13,
+                    atol=1e-15, t_eval=times)
+    return sol.y[:9].T.reshape(-1, 3, 3)
+
+
+@pytest.mark.parametrize(("J", "Pi0"), [*CASES.values(), (np.diag([1.0, 2.0, 3.0]), np.array([0.0, 0.0, 1.3]))],
+                         ids=[*CASES.keys(), "stationary"])
+def test_attitude_matches_a_tight_independent_solve(J, Pi0):
+    times = np.linspace(0.0, 50.0, 26)
+    R0 = np.asarray(so3.exp(np.array([0.3, -0.2, 0.5])))
+    R = rigid_body.attitude(times, J, Pi0, R0)
+    # DOP853 at rtol 1e-13 on the 12-dimensional matrix form over 50 time units: ~1e-12
+    np.testing.assert_allclose(R, _matrix_form_dop853(J, R0, Pi0, times), atol=1e-10)
+
+
+def test_attitude_matches_the_shipped_extended_precision_solve():
+    ref = base.load_reference("rigid_body_default")
+    J, Pi0 = CASES["default"]
+    R = rigid_body.attitude(ref["times"], J, Pi0)
+    # The GBS solve is accurate to ~1e-17 (MANIFEST); the float64 closed form loses eps * lambda * t in the
+    # phase (2e-14 at t = 100) and eps per quadrature piece: 1e-12 leaves a factor of ten.
+    assert float(np.max(jax.vmap(so3.geodesic_angle)(R, ref["R"]))) <= 1e-12
+    np.testing.assert_allclose(rigid_body.body_momentum(ref["times"], J, Pi0), ref["Pi"], atol=1e-13)
+
+
+def test_attitude_keeps_the_group_and_the_spatial_momentum_at_large_times():
+    J, Pi0 = CASES["non-diagonal"]
+    times = np.array([0.0, 1e3, 1e4 + 0.5])
+    R, Pi = rigid_body.attitude(times, J, Pi0), rigid_body.body_momentum(times, J, Pi0)
+    assert float(np.max(jax.vmap(so3.orthogonality_error)(R))) <= 1e-14
+    m = np.einsum("kij,kj->ki", R, Pi)
+    np.testing.assert_allclose(m, np.tile(Pi0, (3, 1)), atol=1e-13)
+    # unsorted and repeated times give the same answer as sorted ones
+    np.testing.assert_allclose(rigid_body.attitude(times[::-1], J, Pi0)[::-1], R, atol=1e-15)
+
+
 def test_elliptic_solution_keeps_both_invariants_at_large_times():
     J, Pi0 = CASES["default"]
     times = np.array([0.0, 1e4, 1e6 + 0.123])  # the argument is reduced modulo 4K before ellipj
@@ -45,8 +90,11 @@ def test_separatrix_is_refused():
 
 
 @pytest.mark.parametrize(("kwargs", "message"), [({"I1": 0.0}, "`I1` must be a positive number"),
-                                                  ({"I3": float("nan")}, "`I3` must be a positive number")],
-                         ids=["zero", "nan"])
+                                                  ({"I3": float("nan")}, "`I3` must be a positive number"),
+                                                  ({"Pi1": 0.0, "Pi3": 0.0}, "must be finite and nonzero"),
+                                                  ({"I1": 1.0, "I2": 2.0, "I3": 3.0, "Pi1": 1.0, "Pi2": 0.0,
+                                                    "Pi3": 3.0 ** 0.5}, "separatrix")],
+                         ids=["zero", "nan", "zero-momentum", "separatrix"])
 def test_bad_suite_parameters(kwargs, message):
     with pytest.raises(ValueError, match=message):
         rigid_body.make(**kwargs)

@@ -4,11 +4,13 @@ Geometric convergence: semilog fit (suites.metrics.fit_rate, pre-plateau range: 
 error >= 0.1, before the first error < 1e-12) with R^2 >= 0.9, at h = 0.6, 20 steps (t = 12).
 """
 
+import jax
 import numpy as np
 import pytest
 
 import integrators
-from integrators import integrate
+from integrators import integrate, so3
+from integrators.integrate import clear_compiled
 from suites import metrics, pendulum3d, rigid_body, runner
 
 H, STEPS = 0.6, 20
@@ -64,3 +66,28 @@ def test_curve_interpolates_the_step():
     np.testing.assert_allclose(curve[-1], traj.q[1], atol=1e-13)
     exact, _ = suite.reference(np.array([0.3]))
     np.testing.assert_allclose(method.curve(suite.problems[0], suite.state0, H, [0.5])[0], exact[0], atol=1e-5)
+
+
+@pytest.mark.parametrize(("family", "make", "counts"), [
+    ("spectral-lie-cayley", rigid_body.make, range(3, 11)),
+    pytest.param("spectral-lie-exp", pendulum3d.make_regular, range(3, 17), marks=pytest.mark.slow),
+    pytest.param("spectral-lie-cayley", pendulum3d.make_regular, range(3, 17), marks=pytest.mark.slow),
+], ids=["cayley-free-body", "exp-pendulum-regular", "cayley-pendulum-regular"])
+def test_galerkin_curve_converges_at_half_the_nodal_rate(family, make, counts):
+    # One step h = 0.6 from the initial state.  Interpolating n nodes leaves an error ~ rho^-n inside the step;
+    # the step points superconverge, ~ rho^-2n.  Tolerance as for Kepler (tests/test_spectral.py): within 25%.
+    suite = make()
+    tau = np.arange(193) / 192  # 0.6 tau on the pendulum references' 1/320 grid
+    exact, _ = suite.reference(H * tau)
+    curve_err, end_err = [], []
+    for n in counts:
+        curve = integrators.get(f"{family}-{n}").curve(suite.problems[0], suite.state0, H, tau)
+        err = np.asarray(jax.vmap(so3.geodesic_angle)(curve, exact))
+        curve_err.append(err.max())
+        end_err.append(err[-1])
+        clear_compiled()  # each n is its own executable (memory maps, see conftest)
+    curve_rate = metrics.fit_rate(list(counts), curve_err, floor=1e-12)
+    end_rate = metrics.fit_rate(list(counts), end_err, floor=1e-12)
+    assert len(curve_rate.used_points) >= 5 and len(end_rate.used_points) >= 4, (curve_err, end_err)
+    assert curve_rate.r2 >= 0.9 and end_rate.r2 >= 0.9, (curve_rate, end_rate)
+    assert abs(np.log(2 * curve_rate.value / end_rate.value)) < np.log(1.25), (curve_rate, end_rate)

@@ -1,6 +1,10 @@
-"""Reference trajectories of the 3D pendulum, in extended precision, independent of geomint's methods.
+"""Reference trajectories of rigid bodies on SO(3), in extended precision, independent of geomint's methods.
 
-    python reference_data/generate_pendulum3d.py      # writes pendulum3d_*.npz and updates MANIFEST.json
+    python reference_data/generate_rigid_body.py [NAME ...]   # writes NAME.npz (default: all) and updates MANIFEST.json
+
+Cases: the 3D pendulum (chaotic default and regular variant) and the free
+rigid body's default (a cross-check of the semi-analytic attitude in
+suites/rigid_body.py).
 
 Method: Gragg-Bulirsch-Stoer extrapolation (modified midpoint rule with
 Gragg's smoothing, Aitken-Neville extrapolation in h^2 over n = 2, 4, ..., 2K
@@ -10,10 +14,11 @@ on the quaternion form of the equations,
 
     q' = q (x) (0, Omega) / 2,   Pi' = Pi x Omega + m g rho x (R(q)^T e3),   Omega = J^-1 Pi,
 
-which shares no code with the package's integrators (they work on (R, Pi)).
-The achieved accuracy is estimated by a second solve with half the macro
-step, and recorded in the MANIFEST.  The default orbit is chaotic (errors
-grow like e^(0.8 t)), so it is stored only to t = 20.
+(m g = 0 for the free body), which shares no code with the package's
+integrators (they work on (R, Pi)).  The achieved accuracy is estimated by a
+second solve with half the macro step, and recorded in the MANIFEST.  The
+default pendulum orbit is chaotic (errors grow like e^(0.8 t)), so it is
+stored only to t = 20.
 """
 
 from __future__ import annotations
@@ -22,6 +27,7 @@ import hashlib
 import json
 import platform
 import sys
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -29,17 +35,36 @@ import numpy as np
 HERE = Path(__file__).parent
 LD = np.longdouble
 
+
+@dataclass(frozen=True)
+class Case:
+    J: np.ndarray  # principal moments (body axes)
+    mg: object  # m g
+    rho: np.ndarray  # pivot to centre of mass, body frame
+    R0: np.ndarray  # initial attitude, as a rotation vector
+    Omega0: np.ndarray  # initial body angular velocity
+    t_end: object
+    sample: object  # output step
+    substeps: int  # macro steps per output step (the accuracy check halves them)
+
+
 # Lee, Leok & McClamroch's 3D pendulum (as in the public reproductions): J about the pivot.
-J_DIAG = np.array([0.13, 0.28, 0.17], dtype=LD)
-MASS, G = LD(1), LD("9.81")
-RHO = np.array([0, 0, LD("0.3")], dtype=LD)
+PENDULUM = {"J": np.array([0.13, 0.28, 0.17], dtype=LD), "mg": LD(1) * LD("9.81"),
+            "rho": np.array([0, 0, LD("0.3")], dtype=LD)}
+# every h = 0.05 / 2^k (k <= 4) lies on the 1/320 grid
 CASES = {
-    # name: (R0 as a rotation vector, Omega0, t_end)
-    "pendulum3d_chaotic": (np.zeros(3), np.array([LD("4.14")] * 3), LD(20)),
-    "pendulum3d_regular": (LD("0.3") * np.array([1, 1, 0], dtype=LD) / np.sqrt(LD(2)), np.array(
-        [LD("0.5"), LD("-1.0"), LD("2.0")]), LD(50)),
+    "pendulum3d_chaotic": Case(**PENDULUM, R0=np.zeros(3, dtype=LD), Omega0=np.array([LD("4.14")] * 3),
+                               t_end=LD(20), sample=LD(1) / 320, substeps=1),
+    "pendulum3d_regular": Case(**PENDULUM, R0=LD("0.3") * np.array([1, 1, 0], dtype=LD) / np.sqrt(LD(2)),
+                               Omega0=np.array([LD("0.5"), LD("-1.0"), LD("2.0")]), t_end=LD(50),
+                               sample=LD(1) / 320, substeps=1),
+    # Hairer, Lubich & Wanner's free body: J = diag(2, 1, 2/3), Pi0 = (cos 1.1, 0, sin 1.1), R0 = I
+    "rigid_body_default": Case(J=np.array([2, 1, LD(2) / 3], dtype=LD), mg=LD(0), rho=np.zeros(3, dtype=LD),
+                               R0=np.zeros(3, dtype=LD),
+                               Omega0=np.array([np.cos(LD("1.1")), 0, np.sin(LD("1.1"))]) / np.array(
+                                   [2, 1, LD(2) / 3], dtype=LD),
+                               t_end=LD(100), sample=LD(1) / 10, substeps=1),
 }
-SAMPLE = LD(1) / 320  # output every 1/320 time units: every h = 0.05 / 2^k for k <= 4 lies on it
 LEVELS = 8  # n = 2, 4, ..., 16: order 16 per macro step
 
 
@@ -61,25 +86,25 @@ def cross(a, b):
     return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]], dtype=LD)
 
 
-def field(y):
+def field(case, y):
     q, Pi = y[:4], y[4:]
-    Omega = Pi / J_DIAG
+    Omega = Pi / case.J
     R = quat_to_matrix(q)
     dq = quat_mul(q, np.concatenate([[LD(0)], Omega])) / 2
-    dPi = cross(Pi, Omega) + MASS * G * cross(RHO, R.T @ np.array([0, 0, 1], dtype=LD))
+    dPi = cross(Pi, Omega) + case.mg * cross(case.rho, R.T @ np.array([0, 0, 1], dtype=LD))
     return np.concatenate([dq, dPi])
 
 
-def gbs_step(y, H):
+def gbs_step(case, y, H):
     """One macro step H by extrapolated modified midpoint rules (Aitken-Neville in h^2)."""
     table = []
     for j in range(1, LEVELS + 1):
         n = 2 * j
         h = H / n
-        z0, z1 = y, y + h * field(y)
+        z0, z1 = y, y + h * field(case, y)
         for _ in range(n - 1):
-            z0, z1 = z1, z0 + 2 * h * field(z1)
-        row = [(z0 + z1 + h * field(z1)) / 2]
+            z0, z1 = z1, z0 + 2 * h * field(case, z1)
+        row = [(z0 + z1 + h * field(case, z1)) / 2]
         for k in range(1, j):
             ratio = (LD(n) / LD(2 * (j - k))) ** 2
             row.append(row[k - 1] + (row[k - 1] - table[-1][k - 1]) / (ratio - 1))
@@ -94,14 +119,14 @@ def rotation_vector_to_quat(w):
     return np.concatenate([[np.cos(t / 2)], np.sin(t / 2) * w / t])
 
 
-def solve(R0vec, Omega0, t_end, substeps):
-    y = np.concatenate([rotation_vector_to_quat(R0vec), J_DIAG * Omega0])
-    n_out = round(float(t_end / SAMPLE))
+def solve(case, substeps):
+    y = np.concatenate([rotation_vector_to_quat(case.R0), case.J * case.Omega0])
+    n_out = round(float(case.t_end / case.sample))
     out = [y]
-    H = SAMPLE / substeps
+    H = case.sample / substeps
     for _ in range(n_out):
         for _ in range(substeps):
-            y = gbs_step(y, H)
+            y = gbs_step(case, y, H)
         out.append(y)
     return np.array(out)
 
@@ -113,29 +138,36 @@ def sha256(path: Path) -> str:
 def main():
     manifest_path = HERE / "MANIFEST.json"
     manifest = json.loads(manifest_path.read_text()) if manifest_path.exists() else {}
-    for name, (R0vec, Omega0, t_end) in CASES.items():
-        fine = solve(R0vec, Omega0, t_end, 2)
-        coarse = solve(R0vec, Omega0, t_end, 1)
+    names = sys.argv[1:] or list(CASES)
+    unknown = set(names) - set(CASES)
+    if unknown:
+        raise SystemExit(f"unknown case(s) {sorted(unknown)}; cases: {', '.join(CASES)}")
+    for name in names:
+        case = CASES[name]
+        fine = solve(case, 2 * case.substeps)
+        coarse = solve(case, case.substeps)
         # achieved accuracy: the coarse solve's distance from the fine one, per time
         diff = np.max(np.abs((fine - coarse).astype(np.float64)), axis=1)
         q = fine[:, :4].astype(np.float64)
         R = np.array([quat_to_matrix(qq).astype(np.float64) for qq in fine[:, :4]])
-        times = (np.arange(len(fine)) * SAMPLE).astype(np.float64)
+        times = (np.arange(len(fine)) * case.sample).astype(np.float64)
         path = HERE / f"{name}.npz"
         np.savez_compressed(path, times=times, R=R, Pi=fine[:, 4:].astype(np.float64), quaternion=q,
                             estimated_error=diff)
         manifest[path.name] = {
             "sha256": sha256(path),
             "generator": f"python reference_data/{Path(__file__).name}",
-            "method": f"Gragg-Bulirsch-Stoer, {LEVELS} levels (order {2 * LEVELS}), macro step {float(SAMPLE) / 2:g}, "
+            "method": f"Gragg-Bulirsch-Stoer, {LEVELS} levels (order {2 * LEVELS}), "
+                      f"macro step {float(case.sample) / (2 * case.substeps):g}, "
                       f"numpy longdouble (eps {float(np.finfo(LD).eps):.2g}) on the quaternion form",
             "accuracy": f"max |fine - coarse| (macro step halved) = {diff.max():.2e} over the span, "
                         f"{diff[int(len(diff) * 0.5)]:.2e} at mid-span",
-            "span": [0.0, float(t_end)], "sample_step": float(SAMPLE),
+            "span": [0.0, float(case.t_end)], "sample_step": float(case.sample),
             "units": "time in s, R dimensionless (body to space), Pi in kg m^2 / s (body frame)",
-            "parameters": {"J": J_DIAG.astype(float).tolist(), "m": float(MASS), "g": float(G),
-                           "rho": RHO.astype(float).tolist(), "R0_rotation_vector": R0vec.astype(float).tolist(),
-                           "Omega0": Omega0.astype(float).tolist()},
+            "parameters": {"J": case.J.astype(float).tolist(), "mg": float(case.mg),
+                           "rho": case.rho.astype(float).tolist(),
+                           "R0_rotation_vector": case.R0.astype(float).tolist(),
+                           "Omega0": case.Omega0.astype(float).tolist()},
             "versions": {"python": platform.python_version(), "numpy": np.__version__,
                          "machine": platform.machine()},
         }
