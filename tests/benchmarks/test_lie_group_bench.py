@@ -3,7 +3,9 @@
     pytest tests/benchmarks/test_lie_group_bench.py --benchmark-enable
 
 Per-step cost is measured warm on the free rigid body and on the regular 3D
-pendulum, 10^4 steps; the ensemble case integrates N initial conditions of
+pendulum, 10^4 steps for the LGVIs and RK4; the spectral Lie group VIs take
+the seed's setting (h = 0.6, 20 steps, t = 12, regular pendulum) for
+N = 5, 10, 20 nodes in each chart; the ensemble case integrates N initial conditions of
 the 3D pendulum at once with jax.vmap (N = 10^4 by default; 10^5 with -m slow)
 and records sample-steps per second.
 """
@@ -36,6 +38,21 @@ def test_per_step_cost(benchmark, name, suite_name):
                                  "newton_iterations_mean": float(traj.iterations.mean()), **summary})
     if method.on_group:
         assert summary["max_orthogonality_error"] < 1e-13
+
+
+@pytest.mark.parametrize("nodes", [5, 10, pytest.param(20, marks=pytest.mark.slow)])
+@pytest.mark.parametrize("chart", ["exp", "cayley"])
+def test_spectral_lie_per_step_cost(benchmark, chart, nodes):
+    suite, h, steps = pendulum3d.make_regular(), 0.6, 20
+    method = integrators.get(f"spectral-lie-{chart}-{nodes}")
+    integrate(method, suite.problems[0], suite.state0, h, steps)  # compiles
+    traj = benchmark.pedantic(integrate, args=(method, suite.problems[0], suite.state0, h, steps), rounds=5,
+                              iterations=1)
+    _, summary = suite.metrics(traj.times, traj.q, traj.p)
+    benchmark.extra_info.update({"suite": "pendulum3d_regular", "integrator": f"spectral-lie-{chart}-{nodes}", "h": h,
+                                 "steps": steps, "per_step_us": traj.wall_time_s / steps * 1e6,
+                                 "newton_iterations_mean": float(traj.iterations.mean()), **summary})
+    assert summary["max_orthogonality_error"] < 1e-13
 
 
 @pytest.mark.parametrize("n_samples", [10_000, pytest.param(100_000, marks=pytest.mark.slow)], ids=["1e4", "1e5"])
