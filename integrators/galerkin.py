@@ -55,7 +55,7 @@ from integrators.integrate import ConvergenceError, StepInfo
 from integrators.newton import DEFAULT_MAX_ITER, DEFAULT_TOL, newton_solve
 from integrators.problems import LagrangianProblem
 
-__all__ = ["CONTROLS", "QUADRATURES", "GalerkinVI"]
+__all__ = ["CONTROLS", "QUADRATURES", "GalerkinVI", "euler_lagrange_rk4"]
 
 CONTROLS = ("lobatto", "cheb", "modal")
 QUADRATURES = ("gauss", "lobatto", "cheb")
@@ -83,6 +83,31 @@ def _modal_values(s: int, tau) -> tuple[np.ndarray, np.ndarray]:
         vals[:, m] = (P[:, m + 1] - P[:, m - 1]) / norm
         dvals[:, m] = 2.0 * (2 * m + 1) * P[:, m] / norm
     return vals, dvals
+
+
+def euler_lagrange_rk4(problem, q, v, times, substeps: int):
+    """(q(t), v(t)) at each of ``times`` by RK4 of (q, v)' = (v, a(q, v)) with ``substeps`` steps each.
+
+    The initial guess of the implicit variational methods: robust at steps as
+    long as a third of a Kepler orbit.
+    """
+    def rhs(y):
+        return jnp.stack([y[1], problem.acceleration(y[0], y[1])])
+
+    def rk4_to(t_end):
+        dt = t_end / substeps
+
+        def substep(_, y):
+            k1 = rhs(y)
+            k2 = rhs(y + dt / 2 * k1)
+            k3 = rhs(y + dt / 2 * k2)
+            k4 = rhs(y + dt * k3)
+            return y + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+
+        return lax.fori_loop(0, substeps, substep, jnp.stack([q, v]))
+
+    samples = jax.vmap(rk4_to)(times)
+    return samples[:, 0], samples[:, 1]
 
 
 @register_static
@@ -121,12 +146,7 @@ class GalerkinVI:
     @property
     def quadrature_order(self) -> int:
         """Order of the quadrature rule (exact degree + 1)."""
-        if self.quadrature == "gauss":
-            return 2 * self.r
-        if self.quadrature == "lobatto":
-            return 2 * self.r - 2
-        N = self.r - 1  # Clenshaw-Curtis: exact for degree N, and N + 1 when N is even
-        return N + 1 + (N % 2 == 0)
+        return nodes.quadrature_order(self.quadrature, self.r)
 
     @property
     def order(self) -> int:
@@ -164,26 +184,10 @@ class GalerkinVI:
         return h * jnp.dot(jnp.asarray(B.weights), jax.vmap(problem.lagrangian)(Q, V))
 
     def _initial_guess(self, problem, q, p, h):
-        """Coefficients from RK4 of (q, v)' = (v, a(q, v)) to each guess node."""
+        """Coefficients from RK4 of the Euler-Lagrange ODE to each guess node."""
         B = self._basis
-        v = problem.velocity(q, p)
-
-        def rhs(y):
-            return jnp.stack([y[1], problem.acceleration(y[0], y[1])])
-
-        def rk4_to(t_end):
-            dt = t_end / self.guess_substeps
-
-            def substep(_, y):
-                k1 = rhs(y)
-                k2 = rhs(y + dt / 2 * k1)
-                k3 = rhs(y + dt / 2 * k2)
-                k4 = rhs(y + dt * k3)
-                return y + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-
-            return lax.fori_loop(0, self.guess_substeps, substep, jnp.stack([q, v]))[0]
-
-        samples = jax.vmap(rk4_to)(h * jnp.asarray(B.guess_tau))
+        samples, _ = euler_lagrange_rk4(problem, q, problem.velocity(q, p), h * jnp.asarray(B.guess_tau),
+                                        self.guess_substeps)
         return jnp.asarray(B.guess_to_coeffs) @ samples
 
     def solve_step(self, problem, q, p, h):

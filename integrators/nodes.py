@@ -140,6 +140,18 @@ def quadrature_rule(family: str, n: int) -> tuple[np.ndarray, np.ndarray]:
     return rule(n)
 
 
+def quadrature_order(family: str, n: int) -> int:
+    """Order (exact polynomial degree + 1) of the n-point rule of ``family``."""
+    if family == "gauss":
+        return 2 * n
+    if family == "lobatto":
+        return 2 * n - 2
+    if family == "cheb":
+        N = n - 1  # Clenshaw-Curtis: exact for degree N, and N + 1 when N is even
+        return N + 1 + (N % 2 == 0)
+    raise ValueError(f"`family` must be one of {sorted(_RULES)}, got {family!r}.")
+
+
 def to_unit_interval(x, w) -> tuple[np.ndarray, np.ndarray]:
     """Map a rule from [-1, 1] to [0, 1]."""
     return (np.asarray(x) + 1.0) / 2.0, np.asarray(w) / 2.0
@@ -153,6 +165,8 @@ def barycentric_weights(x) -> np.ndarray:
     hundreds of nodes.
     """
     x = np.asarray(x, dtype=np.float64)
+    if x.size == 1:
+        return np.ones(1)
     scale = 4.0 / (x.max() - x.min())
     diff = (x[:, None] - x[None, :]) * scale
     np.fill_diagonal(diff, 1.0)

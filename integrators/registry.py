@@ -18,6 +18,7 @@ from functools import partial
 from integrators import tableaus
 from integrators.baselines import DOP853, RK4
 from integrators.galerkin import CONTROLS, QUADRATURES, GalerkinVI
+from integrators.hp_collocation import HPCollocation, HPLieCollocation, HPPositive
 from integrators.lie_group import LGVI, CayleyMap, ExpMap, SpectralLieVI
 from integrators.sprk import SPRK, Composition
 
@@ -55,6 +56,20 @@ FAMILIES: dict[str, Family] = {
                "spectral Lie group VI on SO(3) in the exp chart, degree n - 1, n Gauss points"),
         Family("spectral-lie-cayley", lambda n, **o: SpectralLieVI(CayleyMap(), n, **o), (5, 10, 20), True,
                "spectral Lie group VI on SO(3) in the Cayley chart, degree n - 1, n Gauss points"),
+        # Hamilton-Pontryagin collocation (integrators/hp_collocation.py); n = s, the stages
+        Family("hp-gauss", lambda s, **o: HPCollocation(s, "gauss", **o), (1, 2, 3), True,
+               "HP collocation, velocity through s Gauss nodes, s Gauss points: the Gauss SPRK, order 2s"),
+        Family("hp-lobatto", lambda s, **o: HPCollocation(s, "lobatto", **o), (2, 3), True,
+               "HP collocation, s Lobatto nodes and points: the Lobatto IIIA-IIIB pair, order 2s - 2"),
+        Family("hp-cheb", lambda s, **o: HPCollocation(s, "cheb", **o), (10, 20), True,
+               "HP collocation, velocity through s Chebyshev-Lobatto nodes, s-point Clenshaw-Curtis"),
+        Family("hp-positive-cheb", lambda s, **o: HPPositive(s, "cheb", **o), (10, 20), True,
+               "positive-order HP collocation, degree s through s + 1 Chebyshev-Lobatto points, s + 1 Gauss "
+               "points: the spectral VI with n = s + 1"),
+        Family("hp-lie-exp", lambda s, **o: HPLieCollocation(ExpMap(), s, **o), (1, 2, 3), True,
+               "HP collocation on SO(3) in the exp chart, s Gauss nodes and points, order 2s"),
+        Family("hp-lie-cayley", lambda s, **o: HPLieCollocation(CayleyMap(), s, **o), (1, 2, 3), True,
+               "HP collocation on SO(3) in the Cayley chart, s Gauss nodes and points, order 2s"),
     ]
 }
 

@@ -1,0 +1,356 @@
+"""Hamilton-Pontryagin spectral-collocation integrators (Yi, Yue & Deng, Acta Mech. Sin. 37, 2021).
+
+The Hamilton-Pontryagin (HP) action of a Lagrangian L(q, v) treats the
+position q, the velocity v and the momentum p as independent curves,
+
+    S = int [ L(q, v) + <p, q' - v> ] dt,
+
+so the kinematic constraint q' = v is imposed by the multiplier p.  On each
+step [t_k, t_k + h] (sigma = (t - t_k) / h in [0, 1]) the schemes below
+discretize the curves by Lagrange interpolation through s nodes c_1..c_s and
+the action integral by an independent m-point rule (d_j, w_j); nodes and rule
+are each Gauss-Legendre, Gauss-Lobatto or Chebyshev-Lobatto.  With l_i the
+Lagrange basis of the nodes, write
+
+    B_ji = l_i(d_j),   A_ji = int_0^{d_j} l_i,   b_i = int_0^1 l_i.
+
+**Reverse order** (the paper's Section 3.2, eq. (14)): the velocity is the
+interpolant v(sigma) = sum_i l_i(sigma) V^i of its node values, and the
+constraint q' = v holds at the collocation points in integrated form: the
+positions at the quadrature points and at the step end are
+
+    Q^j = q_k + h sum_i A_ji V^i,   q_{k+1} = q_k + h sum_i b_i V^i.
+
+The discrete HP action of the step, with the multiplier p_{k+1} on the
+step-end constraint (the stage constraints are solved for Q^j),
+
+    S_k = h sum_j w_j L(Q^j, sum_i B_ji V^i) + <p_{k+1}, q_k + h sum_i b_i V^i - q_{k+1}>,
+
+summed over k and varied in q_k, V^i and p_{k+1}, gives with the stage
+forces and momenta F^j = dL/dq, P^j = dL/dv at (Q^j, sum_i B_ji V^i):
+
+    p_{k+1} = p_k + h sum_j w_j F^j,                                        (1)
+    sum_j w_j B_ji P^j = b_i p_{k+1} - h sum_j w_j A_ji F^j,   i = 1..s,     (2)
+    q_{k+1} = q_k + h sum_i b_i V^i.                                        (3)
+
+(1) is the variation in q_k with p_k the previous step's multiplier; (2) the
+variation in V^i.  The step solves (2), with (1) substituted, for the s node
+velocities by Newton.  With matching nodes and rule (m = s, d = c) B = I, A
+is the collocation matrix and b the rule's weights, and (2) reads
+P^i = p_k + h sum_j (b_j - b_j A_ji / b_i) F^j: the symplectic partitioned
+Runge-Kutta method (A, b; A-bar) of the nodes (HLW, Theorem VI.6.4), so
+s Gauss nodes give the s-stage Gauss method and s Lobatto nodes the Lobatto
+IIIA-IIIB pair.  The position is the polynomial of degree s through q_k
+whose derivative interpolates the velocities, so the scheme is the Galerkin
+VI of degree s with the same rule; its order at the step points is
+min(2s, order of the rule), and at non-Gauss rules with m = s (Chebyshev:
+Clenshaw-Curtis, exact to degree s - 1 or s) the step points do not
+superconverge.
+
+**Positive order** (the paper's Appendix A): the position is the interpolant
+of s + 1 control points q^0..q^s at nodes that include both ends
+(Gauss-Lobatto or Chebyshev-Lobatto), with q^0 = q_k^+ and q^s = q_{k+1}^-, the
+velocity at the quadrature points is the constraint V^i = sum_j l_j'(d_i) q^j / h,
+and the variations of the control points give, with F^i, P^i at
+(Q^i, V^i) = (sum_j l_j(d_i) q^j, V^i) and E_j = h sum_i w_i (F^i l_j(d_i) + P^i l_j'(d_i) / h):
+
+    p_k = -E_0,   E_j = 0 (j = 1..s-1),   p_{k+1} = E_s,   q_{k+1} = q^s     (A-7)
+
+which are the spectral variational integrator's equations (Hall & Leok,
+Numer. Math. 130, 2015, eqs. (3.3)-(3.5)).
+
+**Lie group version** (the paper's Section 3.3, and Appendix B for the
+reduced case), on SO(3) for the left-trivialized rigid-body Lagrangian
+l(R, Omega) = Omega^T J Omega / 2 - V(R): on the step from R_k the attitude is
+R(t) = R_k tau(Theta(t)) with tau = exp or Cayley (a strategy object of
+integrators/lie_group.py), and the reverse-order scheme above is applied to
+the chart coordinate Theta (Theta(0) = 0), with its node values V^i = Theta'
+and the body velocity at the quadrature points Xi^j = dtau^-1_{-Theta^j}-form
+T(Theta^j) Theta'(d_j) (T the left-trivialized tangent).  The chart moves with
+R_k, so the discrete Legendre transforms differentiate the base point too (as
+in SpectralLieVI): with c = h sum_i b_i V^i, lambda the multiplier of the
+step-end constraint tau(c) = R_k^T R_{k+1}, dS_g the derivative of the action
+in R_k exp(eta) at fixed V (the potential's), and T_R the right-trivialized
+tangent of tau,
+
+    lambda = T_R(c)^T (Pi_k + dS_g),                                         (1')
+    sum_j w_j B_ji P^j = b_i lambda - h sum_j w_j A_ji F^j,   i = 1..s,      (2')
+    R_{k+1} = R_k tau(c),   Pi_{k+1} = T(c)^-T lambda,                       (3')
+
+F^j, P^j the stage forces and momenta of the chart Lagrangian
+L_k(Theta, Theta') = l(R_k tau(Theta), T(Theta) Theta').  In the reduced case (no
+potential, Appendix B) dS_g = 0 and the chart forces come from the tangent
+map alone.  With matching Gauss nodes this is a symplectic partitioned Lie
+group Runge-Kutta method of order 2s.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import cached_property
+from typing import ClassVar, NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jax.tree_util import register_static
+
+from integrators import nodes, so3
+from integrators.galerkin import euler_lagrange_rk4
+from integrators.integrate import StepInfo
+from integrators.lie_group import CayleyMap, ExpMap
+from integrators.newton import DEFAULT_MAX_ITER, DEFAULT_TOL, newton_solve
+from integrators.problems import LagrangianProblem, RigidBodyProblem
+
+__all__ = ["NODES", "HPCollocation", "HPLieCollocation", "HPPositive"]
+
+NODES = ("gauss", "lobatto", "cheb")
+GUESS_SUBSTEPS = 8
+
+
+class _Rule(NamedTuple):
+    nodes: np.ndarray  # c_i on [0, 1]
+    points: np.ndarray  # d_j on [0, 1]
+    weights: np.ndarray  # w_j (sum 1)
+    B: np.ndarray  # (m, s): l_i(d_j)
+    A: np.ndarray  # (m, s): int_0^{d_j} l_i
+    b: np.ndarray  # (s,): int_0^1 l_i
+
+
+def _check(stages: int, least: int, family: str, name: str) -> None:
+    if isinstance(stages, bool) or int(stages) != stages or stages < least:
+        raise ValueError(f"`{name}` must be an integer >= {least} for {family!r} nodes, got {stages!r}.")
+    if family not in NODES:
+        raise ValueError(f"nodes and quadrature must be one of {NODES}, got {family!r}.")
+
+
+def _unit_rule(family: str, n: int) -> tuple[np.ndarray, np.ndarray]:
+    return nodes.to_unit_interval(*nodes.quadrature_rule(family, n))
+
+
+def _velocity_rule(node_family: str, s: int, quad_family: str, m: int) -> _Rule:
+    """The interpolation and integrating matrices of the reverse-order scheme (module docstring)."""
+    c, _ = _unit_rule(node_family, s)
+    d, w = _unit_rule(quad_family, m)
+    # int_0^x l_i by the s-point Gauss rule on [0, x], exact for the degree s - 1 basis
+    g, gw = _unit_rule("gauss", s)
+
+    def integral(x):
+        return (x * gw) @ nodes.interpolation_matrix(c, x * g)
+
+    A = np.stack([integral(x) for x in d])
+    return _Rule(c, d, w, nodes.interpolation_matrix(c, d), A, integral(1.0))
+
+
+def _stage_terms(lagrangian, rule: _Rule, q0, V, h):
+    """(dS/dq0, dS/dV) of S = h sum_j w_j L(q0 + h A V, B V), assembled from the stage forces and momenta."""
+    A, B, w = (jnp.asarray(x) for x in (rule.A, rule.B, rule.weights))
+    Q, Vq = q0 + h * A @ V, B @ V
+    F = jax.vmap(jax.grad(lagrangian, argnums=0))(Q, Vq)
+    P = jax.vmap(jax.grad(lagrangian, argnums=1))(Q, Vq)
+    wF, wP = w[:, None] * F, w[:, None] * P
+    return h * wF.sum(axis=0), h * (h * A.T @ wF + B.T @ wP)
+
+
+@register_static
+@dataclass(frozen=True)
+class HPCollocation:
+    """Reverse-order HP spectral collocation: velocity through s nodes, an m-point rule (module docstring)."""
+
+    stages: int
+    nodes: str = "gauss"
+    quadrature: str | None = None  # default: the nodes' family
+    quad_points: int | None = None  # default: s
+    tol: float = DEFAULT_TOL
+    max_iter: int = DEFAULT_MAX_ITER
+
+    symplectic: ClassVar[bool] = True
+    implicit: ClassVar[bool] = True
+    on_group: ClassVar[bool] = False
+    problem_types: ClassVar[tuple] = (LagrangianProblem,)
+
+    def __post_init__(self):
+        _check(self.stages, 1 if self.nodes == "gauss" else 2, self.nodes, "stages")
+        _check(self.m, 1 if self.rule_family == "gauss" else 2, self.rule_family, "quad_points")
+
+    @property
+    def rule_family(self) -> str:
+        return self.nodes if self.quadrature is None else self.quadrature
+
+    @property
+    def m(self) -> int:
+        return self.stages if self.quad_points is None else int(self.quad_points)
+
+    @property
+    def order(self) -> int:
+        """min(2s, order of the rule): the Galerkin VI of degree s (module docstring)."""
+        return min(2 * self.stages, nodes.quadrature_order(self.rule_family, self.m))
+
+    @cached_property
+    def rule(self) -> _Rule:
+        return _velocity_rule(self.nodes, self.stages, self.rule_family, self.m)
+
+    def _node_velocity_guess(self, problem, q, v, h):
+        """RK4 of the Euler-Lagrange (or chart) equations to each node: the Newton start."""
+        return euler_lagrange_rk4(problem, q, v, h * jnp.asarray(self.rule.nodes), GUESS_SUBSTEPS)[1]
+
+    def init(self, problem, state0, h):
+        return (tuple(jnp.asarray(x) for x in state0),)
+
+    def step(self, problem, carry, h):
+        (q, p), = carry
+        b = jnp.asarray(self.rule.b)
+
+        def residual(V):  # eq. (2) with (1) substituted, divided by h
+            dS_dq0, dS_dV = _stage_terms(problem.lagrangian, self.rule, q, V, h)
+            return dS_dV / h - b[:, None] * (p + dS_dq0)
+
+        guess = self._node_velocity_guess(problem, q, problem.velocity(q, p), h)
+        sol = newton_solve(residual, guess, self.tol, self.max_iter)
+        dS_dq0, _ = _stage_terms(problem.lagrangian, self.rule, q, sol.x, h)
+        state = (q + h * b @ sol.x, p + dS_dq0)  # eqs. (3), (1)
+        return (state,), StepInfo(sol.iterations, sol.residual, sol.converged)
+
+
+@register_static
+@dataclass(frozen=True)
+class HPPositive:
+    """Positive-order HP spectral collocation: position through s + 1 end-including nodes (eq. (A-7))."""
+
+    stages: int  # s: the polynomial degree; s + 1 control points
+    nodes: str = "cheb"
+    quadrature: str = "gauss"
+    quad_points: int | None = None  # default: s + 1
+    tol: float = DEFAULT_TOL
+    max_iter: int = DEFAULT_MAX_ITER
+
+    symplectic: ClassVar[bool] = True
+    implicit: ClassVar[bool] = True
+    on_group: ClassVar[bool] = False
+    problem_types: ClassVar[tuple] = (LagrangianProblem,)
+
+    def __post_init__(self):
+        if self.nodes == "gauss":
+            raise ValueError("positive-order control points must include both step ends: nodes 'lobatto' or "
+                             "'cheb', not 'gauss'.")
+        _check(self.stages, 1, self.nodes, "stages")
+        _check(self.m, 1 if self.quadrature == "gauss" else 2, self.quadrature, "quad_points")
+
+    @property
+    def m(self) -> int:
+        return self.stages + 1 if self.quad_points is None else int(self.quad_points)
+
+    @property
+    def order(self) -> int:
+        return min(2 * self.stages, nodes.quadrature_order(self.quadrature, self.m))
+
+    @cached_property
+    def _matrices(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Control nodes, weights w_i, l_j(d_i) and l_j'(d_i) (sigma-derivative), shape (m, s + 1)."""
+        c, _ = _unit_rule(self.nodes, self.stages + 1)
+        d, w = _unit_rule(self.quadrature, self.m)
+        E = nodes.interpolation_matrix(c, d)
+        return c, w, E, E @ nodes.differentiation_matrix(c)
+
+    def _variations(self, problem, controls, h):
+        """E_j = h sum_i w_i (F^i l_j(d_i) + P^i l_j'(d_i) / h) for j = 0..s."""
+        _, w, E, D = (jnp.asarray(x) for x in self._matrices)
+        Q, V = E @ controls, D @ controls / h  # the HP constraint V^i = q'(d_i)
+        F = jax.vmap(jax.grad(problem.lagrangian, argnums=0))(Q, V)
+        P = jax.vmap(jax.grad(problem.lagrangian, argnums=1))(Q, V)
+        return h * (E.T @ (w[:, None] * F)) + D.T @ (w[:, None] * P)
+
+    def init(self, problem, state0, h):
+        return (tuple(jnp.asarray(x) for x in state0),)
+
+    def step(self, problem, carry, h):
+        (q, p), = carry
+
+        def residual(rest):  # p_k = -E_0, E_j = 0 for the interior control points
+            E = self._variations(problem, jnp.concatenate([q[None], rest]), h)
+            return jnp.concatenate([(E[0] + p)[None], E[1:-1]])
+
+        c = self._matrices[0]
+        guess, _ = euler_lagrange_rk4(problem, q, problem.velocity(q, p), h * jnp.asarray(c), GUESS_SUBSTEPS)
+        sol = newton_solve(residual, guess[1:], self.tol, self.max_iter)
+        E = self._variations(problem, jnp.concatenate([q[None], sol.x]), h)
+        return ((sol.x[-1], E[-1]),), StepInfo(sol.iterations, sol.residual, sol.converged)
+
+
+@register_static
+@dataclass(frozen=True)
+class HPLieCollocation:
+    """Reverse-order HP spectral collocation on SO(3) in the chart of ``group_map`` (module docstring)."""
+
+    group_map: ExpMap | CayleyMap
+    stages: int
+    nodes: str = "gauss"
+    quadrature: str | None = None
+    quad_points: int | None = None
+    tol: float = DEFAULT_TOL
+    max_iter: int = DEFAULT_MAX_ITER
+
+    symplectic: ClassVar[bool] = True
+    implicit: ClassVar[bool] = True
+    on_group: ClassVar[bool] = True
+    problem_types: ClassVar[tuple] = (RigidBodyProblem,)
+
+    @cached_property
+    def chart_scheme(self) -> HPCollocation:
+        """The vector-space scheme applied to the chart coordinate (its rule, order and initial guess)."""
+        return HPCollocation(self.stages, self.nodes, self.quadrature, self.quad_points, self.tol, self.max_iter)
+
+    def __post_init__(self):
+        self.chart_scheme  # noqa: B018 -- validates stages, nodes and rule now
+
+    @property
+    def order(self) -> int:
+        return self.chart_scheme.order
+
+    def chart_lagrangian(self, problem, R):
+        """L_k(Theta, Theta') = l(R tau(Theta), T(Theta) Theta') in the chart at R."""
+        tau, J = self.group_map, problem.J
+
+        def lagrangian(x, x_dot):
+            Omega = tau.left_tangent(x) @ x_dot
+            V = 0.0 if problem.potential is None else problem.potential(R @ tau(x))
+            return 0.5 * Omega @ J @ Omega - V
+
+        return lagrangian
+
+    def _base_derivative(self, problem, R, V, h):
+        """dS_g: the action's derivative in R exp(eta) at eta = 0, node velocities held fixed."""
+        if problem.potential is None:  # the reduced case: l depends on Omega only
+            return jnp.zeros(3)
+        rule = self.chart_scheme.rule
+        w, A = jnp.asarray(rule.weights), jnp.asarray(rule.A)
+
+        def potential_part(eta):
+            return -h * jnp.dot(w, jax.vmap(lambda x: problem.potential(R @ so3.exp(eta) @ self.group_map(x)))(
+                h * A @ V))
+
+        return jax.grad(potential_part)(jnp.zeros(3))
+
+    def init(self, problem, state0, h):
+        return (tuple(jnp.asarray(x) for x in state0),)
+
+    def step(self, problem, carry, h):
+        (R, Pi), = carry
+        tau, rule, zero = self.group_map, self.chart_scheme.rule, jnp.zeros(3)
+        lagrangian = self.chart_lagrangian(problem, R)
+        b = jnp.asarray(rule.b)
+
+        def multiplier(V):  # eq. (1')
+            c = h * b @ V
+            return tau.right_tangent(c).T @ (Pi + self._base_derivative(problem, R, V, h))
+
+        def residual(V):  # eq. (2'), divided by h
+            _, dS_dV = _stage_terms(lagrangian, rule, zero, V, h)
+            return dS_dV / h - b[:, None] * multiplier(V)
+
+        chart = LagrangianProblem(lagrangian, dim=3)
+        guess = self.chart_scheme._node_velocity_guess(chart, zero, problem.angular_velocity(Pi), h)
+        sol = newton_solve(residual, guess, self.tol, self.max_iter)
+        c = h * b @ sol.x
+        state = (R @ tau(c), jnp.linalg.solve(tau.left_tangent(c).T, multiplier(sol.x)))  # eq. (3')
+        return (state,), StepInfo(sol.iterations, sol.residual, sol.converged)
