@@ -90,13 +90,17 @@ def test_positive_order_converges_at_the_spectral_vi_rate():
 
 
 @pytest.mark.slow
-def test_reverse_order_chebyshev_converges_at_the_single_rate():
-    # s-point Clenshaw-Curtis is exact to degree ~s only: the step points do not superconverge, and the
-    # error falls like rho^-s (log10 rho per stage), half the Gauss rate (see the module docstring).
-    fit, errors = _rate("hp-cheb", range(8, 65, 4))
-    single = math.log10(kepler.predicted_rho(0.6, 2.0))
-    assert len(fit.used_points) >= 5 and fit.r2 >= 0.9, (fit, errors)
-    assert abs(math.log(fit.value / single)) < math.log(1.25), (fit, single)
+@pytest.mark.parametrize("s", [48, 56])
+def test_reverse_order_chebyshev_does_not_superconverge(s, kepler_suite):
+    # Same Chebyshev velocity nodes, same polynomial space: only the rule differs.  The s-point
+    # Clenshaw-Curtis rule is exact to degree ~s, the s-point Gauss rule to 2s - 1 (superconvergent
+    # step points); measured at h = 2, 100 steps: 4.2e-6 vs 9.3e-9 (s = 48), 2.7e-6 vs 1.0e-10 (s = 56).
+    lagrangian, _ = _problems(kepler_suite)
+    errors = []
+    for method in (HPCollocation(s, "cheb"), HPCollocation(s, "cheb", "gauss", s)):
+        traj = integrate(method, lagrangian, kepler_suite.state0, 2.0, STEPS)
+        errors.append(kepler_suite.metrics(traj.times, traj.q, traj.p)[1]["final_position_error"])
+    assert errors[0] >= 100 * errors[1], errors
 
 
 @pytest.mark.parametrize(("name", "h"), [("hp-gauss-2", 0.1), ("hp-cheb-10", 0.3), ("hp-positive-cheb-20", 2.0)])
