@@ -18,9 +18,13 @@ Position-momentum form of the discrete Euler-Lagrange equations: given
 
 then q_{k+1} = c_s and p_{k+1} = dS/dc_s (the discrete Legendre transforms
 p_k = -D_1 L_d, p_{k+1} = D_2 L_d).  The map is symplectic for any basis and
-quadrature; its order at the step points is min(2s, order of the quadrature)
-with Gauss quadrature of s or more points giving 2s (Hall & Leok 2015,
-Theorem 4.1).  With degree n - 1 and n Gauss points the error falls
+quadrature; its order at the step points (``galerkin_order``) is min(2s, 2r)
+with r-point Gauss quadrature (Hall & Leok 2015, Theorem 4.1).  With a rule of
+r = s points of order p the method is the symplectic partitioned collocation
+method at the rule's points (integrators/hp_collocation.py), whose order is
+min(p, 2(p - s) + 2): the IIIB-like partner only satisfies C(p - s) (HLW,
+Sections II.1.5 and VI.6.4); s-point Clenshaw-Curtis gives 2 (s even) or 4.
+With s + 1 Lobatto points it is the (s + 1)-stage Lobatto IIIA-IIIB pair, 2s.  With degree n - 1 and n Gauss points the error falls
 geometrically in n for analytic solutions (Hall & Leok 2015, Section 5).
 
 Bases of the same polynomial space (so the same L_d, up to round-off):
@@ -55,7 +59,7 @@ from integrators.integrate import ConvergenceError, StepInfo
 from integrators.newton import DEFAULT_MAX_ITER, DEFAULT_TOL, newton_solve
 from integrators.problems import LagrangianProblem
 
-__all__ = ["CONTROLS", "QUADRATURES", "GalerkinVI", "euler_lagrange_rk4"]
+__all__ = ["CONTROLS", "QUADRATURES", "GalerkinVI", "euler_lagrange_rk4", "galerkin_order"]
 
 CONTROLS = ("lobatto", "cheb", "modal")
 QUADRATURES = ("gauss", "lobatto", "cheb")
@@ -83,6 +87,19 @@ def _modal_values(s: int, tau) -> tuple[np.ndarray, np.ndarray]:
         vals[:, m] = (P[:, m + 1] - P[:, m - 1]) / norm
         dvals[:, m] = 2.0 * (2 * m + 1) * P[:, m] / norm
     return vals, dvals
+
+
+def galerkin_order(degree: int, quadrature: str, points: int) -> int | None:
+    """Order at the step points of the Galerkin VI of ``degree`` with a ``points``-point rule (module
+    docstring); None where no result is established (measure it: ``geomint converge --vary h``)."""
+    p = nodes.quadrature_order(quadrature, points)
+    if quadrature == "gauss":
+        return min(2 * degree, 2 * points)
+    if points == degree:
+        return min(p, 2 * (p - degree) + 2)
+    if quadrature == "lobatto" and points == degree + 1:
+        return 2 * degree
+    return None
 
 
 def euler_lagrange_rk4(problem, q, v, times, substeps: int):
@@ -149,8 +166,8 @@ class GalerkinVI:
         return nodes.quadrature_order(self.quadrature, self.r)
 
     @property
-    def order(self) -> int:
-        return min(2 * self.degree, self.quadrature_order)
+    def order(self) -> int | None:
+        return galerkin_order(self.degree, self.quadrature, self.r)
 
     @property
     def name(self) -> str:

@@ -42,9 +42,11 @@ Runge-Kutta method (A, b; A-bar) of the nodes (HLW, Theorem VI.6.4), so
 s Gauss nodes give the s-stage Gauss method and s Lobatto nodes the Lobatto
 IIIA-IIIB pair.  The position is the polynomial of degree s through q_k
 whose derivative interpolates the velocities, so the scheme is the Galerkin
-VI of degree s with the same rule; its order at the step points is
-min(2s, order of the rule), and at non-Gauss rules with m = s (Chebyshev:
-Clenshaw-Curtis, exact to degree s - 1 or s) the step points do not
+VI of degree s with the same rule.  Its order at the step points is
+min(p, 2(p - s) + 2) for matching nodes with a rule of order p (A satisfies
+C(s) but A-bar only C(p - s); HLW Section II.1.5): 2s for Gauss, 2s - 2 for
+Lobatto, and for Chebyshev nodes (s-point Clenshaw-Curtis, exact to degree
+s - 1 or s) only 2 (s even) or 4 (s odd): the step points do not
 superconverge.
 
 **Positive order** (the paper's Appendix A): the position is the interpolant
@@ -96,7 +98,7 @@ import numpy as np
 from jax.tree_util import register_static
 
 from integrators import nodes, so3
-from integrators.galerkin import euler_lagrange_rk4
+from integrators.galerkin import euler_lagrange_rk4, galerkin_order
 from integrators.integrate import StepInfo
 from integrators.lie_group import CayleyMap, ExpMap
 from integrators.newton import DEFAULT_MAX_ITER, DEFAULT_TOL, newton_solve
@@ -182,9 +184,9 @@ class HPCollocation:
         return self.stages if self.quad_points is None else int(self.quad_points)
 
     @property
-    def order(self) -> int:
-        """min(2s, order of the rule): the Galerkin VI of degree s (module docstring)."""
-        return min(2 * self.stages, nodes.quadrature_order(self.rule_family, self.m))
+    def order(self) -> int | None:
+        """The Galerkin VI of degree s with the same rule (module docstring): 2s for s Gauss points."""
+        return galerkin_order(self.stages, self.rule_family, self.m)
 
     @cached_property
     def rule(self) -> _Rule:
@@ -241,8 +243,8 @@ class HPPositive:
         return self.stages + 1 if self.quad_points is None else int(self.quad_points)
 
     @property
-    def order(self) -> int:
-        return min(2 * self.stages, nodes.quadrature_order(self.quadrature, self.m))
+    def order(self) -> int | None:
+        return galerkin_order(self.stages, self.quadrature, self.m)
 
     @cached_property
     def _matrices(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -304,7 +306,7 @@ class HPLieCollocation:
         self.chart_scheme  # noqa: B018 -- validates stages, nodes and rule now
 
     @property
-    def order(self) -> int:
+    def order(self) -> int | None:
         return self.chart_scheme.order
 
     def chart_lagrangian(self, problem, R):

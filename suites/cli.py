@@ -222,7 +222,11 @@ def cmd_converge(args) -> int:
             raise SystemExit(f"geomint: {exc}") from None
     else:
         _check_integrator(args.integrator)
-        h0 = args.h0 or module.default_h0(integrators.get(args.integrator).order, **params)
+        order = integrators.get(args.integrator).order
+        if args.h0 is None and order is None:
+            raise SystemExit(f"geomint: {args.integrator} has no established order to choose the first h from; "
+                             "pass --h0")
+        h0 = args.h0 or module.default_h0(order, **params)
         try:
             study = runner.converge_h(module.make, params, args.integrator, module.CONVERGE_H["t_end"], h0,
                                       args.halvings, progress=_progress, log_dir=_log_dir(args),

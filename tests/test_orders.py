@@ -28,6 +28,12 @@ CASES = {
     "galerkin-modal-3-gauss-4": 6,
     "galerkin-lobatto-4-gauss-5": 8,
     "rk4": 4,
+    # HP collocation (integrators/hp_collocation.py): matching nodes give min(p, 2(p - s) + 2)
+    "hp-gauss-2": 4,
+    "hp-gauss-3": 6,
+    "hp-lobatto-3": 4,
+    "hp-cheb-4": 2,  # 4-point Clenshaw-Curtis, p = 4: the partner method only satisfies C(0)
+    "hp-cheb-5": 4,  # p = 6, C(1)
 }
 
 

@@ -20,7 +20,8 @@ def test_every_registered_method_is_documented_and_has_traits(name):
 def test_family_members_beyond_the_listed_ones_resolve():
     assert integrators.get("spectral-legendre-40").degree == 39
     assert integrators.get("sprk-gauss-5").order == 10
-    assert integrators.get("galerkin-cheb-6-lobatto-8").order == 12
+    assert integrators.get("galerkin-cheb-6-lobatto-7").order == 12
+    assert integrators.get("galerkin-cheb-6-lobatto-9").order is None  # not established: measure it
 
 
 def test_same_name_same_method():

@@ -22,6 +22,9 @@ RESOLVING_H = {
     **{f"sprk-gauss-{s}": 0.05 * s for s in range(1, 7)},
     **{f"sprk-lobatto-{s}": 0.05 * (s - 1) for s in range(2, 6)},
     "spectral-cheb-25": 2.0, "spectral-cheb-40": 2.0, "spectral-legendre-25": 2.0, "spectral-legendre-40": 2.0,
+    **{f"hp-gauss-{s}": 0.05 * s for s in range(1, 4)},
+    **{f"hp-lobatto-{s}": 0.05 * (s - 1) for s in range(2, 4)},
+    "hp-cheb-10": 0.3, "hp-cheb-20": 1.0, "hp-positive-cheb-10": 1.0, "hp-positive-cheb-20": 2.0,
 }
 STEPS = 1000
 

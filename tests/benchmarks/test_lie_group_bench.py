@@ -5,7 +5,8 @@
 Per-step cost is measured warm on the free rigid body and on the regular 3D
 pendulum, 10^4 steps for the LGVIs and RK4; the spectral Lie group VIs take
 the seed's setting (h = 0.6, 20 steps, t = 12, regular pendulum) for
-N = 5, 10, 20 nodes in each chart; the ensemble case integrates N initial conditions of
+N = 5, 10, 20 nodes in each chart; the HP Lie group collocation methods
+the free body at h = 0.1, 1000 steps, s = 2 and 4; the ensemble case integrates N initial conditions of
 the 3D pendulum at once with jax.vmap (N = 10^4 by default; 10^5 with -m slow)
 and records sample-steps per second.
 """
@@ -53,6 +54,21 @@ def test_spectral_lie_per_step_cost(benchmark, chart, nodes):
                                  "steps": steps, "per_step_us": traj.wall_time_s / steps * 1e6,
                                  "newton_iterations_mean": float(traj.iterations.mean()), **summary})
     assert summary["max_orthogonality_error"] < 1e-13
+
+
+@pytest.mark.parametrize("stages", [2, pytest.param(4, marks=pytest.mark.slow)])
+@pytest.mark.parametrize("chart", ["exp", "cayley"])
+def test_hp_lie_per_step_cost(benchmark, chart, stages):
+    suite, h, steps = rigid_body.make(), 0.1, 1000
+    method = integrators.get(f"hp-lie-{chart}-{stages}")
+    integrate(method, suite.problems[0], suite.state0, h, steps)  # compiles
+    traj = benchmark.pedantic(integrate, args=(method, suite.problems[0], suite.state0, h, steps), rounds=3,
+                              iterations=1)
+    _, summary = suite.metrics(traj.times, traj.q, traj.p)
+    benchmark.extra_info.update({"suite": "rigid_body", "integrator": f"hp-lie-{chart}-{stages}", "h": h,
+                                 "steps": steps, "per_step_us": traj.wall_time_s / steps * 1e6,
+                                 "newton_iterations_mean": float(traj.iterations.mean()), **summary})
+    assert summary["max_orthogonality_error"] < 1e-13 and summary["max_rel_casimir_error"] < 1e-13
 
 
 @pytest.mark.parametrize("n_samples", [10_000, pytest.param(100_000, marks=pytest.mark.slow)], ids=["1e4", "1e5"])
