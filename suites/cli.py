@@ -202,8 +202,8 @@ def _parse_nodes(text: str) -> list[int]:
         lo, hi = int(lo), int(hi)
     except ValueError:
         raise SystemExit(f"geomint: --nodes takes A:B (integers), got {text!r}") from None
-    if not sep or lo < 2 or hi < lo:
-        raise SystemExit(f"geomint: --nodes needs 2 <= A <= B, got {text!r}")
+    if not sep or lo < 1 or hi < lo:
+        raise SystemExit(f"geomint: --nodes needs 1 <= A <= B, got {text!r}")
     return list(range(lo, hi + 1))
 
 
