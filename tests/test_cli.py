@@ -28,7 +28,8 @@ def test_list_json_schema(capsys):
     assert len(names) == len(set(names))
     spectral = [row for row in listing["integrators"] if row["varies_nodes"]]
     assert {row["family"] for row in spectral} == {"spectral-cheb", "spectral-legendre", "spectral-lie-exp",
-                                                   "spectral-lie-cayley"}
+                                                   "spectral-lie-cayley", "hp-gauss", "hp-lobatto", "hp-cheb",
+                                                   "hp-positive-cheb", "hp-lie-exp", "hp-lie-cayley"}
     (kepler,) = [s for s in listing["suites"] if s["name"] == "kepler"]
     assert kepler["params"]["e"]["default"] == 0.6
     assert set(kepler["integrators"]) <= set(names)
