@@ -86,6 +86,9 @@ def test_s_nodes_with_s_plus_one_gauss_points_is_the_spectral_lie_vi(tau):
 @pytest.mark.slow
 @pytest.mark.parametrize("family", ["hp-lie-cayley", "hp-lie-exp"])
 def test_geometric_convergence_in_s_on_the_free_body(family):
+    # semilog fit over the pre-plateau range (after the last error >= 0.1, before the first < 1e-12), as for
+    # the spectral Lie group VI (tests/test_spectral_lie.py)
     study = runner.converge_nodes(rigid_body.make, {}, family, range(1, 9), h=0.6, n_steps=20)
     errors = [p["error"] for p in study.points]
-    assert len(study.fit.used_points) >= 4 and study.fit.r2 >= 0.9 and study.fit.value > 0.3, (study.fit, errors)
+    fit = metrics.fit_rate([p["nodes"] for p in study.points], errors, floor=1e-12)
+    assert len(fit.used_points) >= 4 and fit.r2 >= 0.9 and fit.value > 0.3, (fit, errors)
