@@ -32,6 +32,16 @@ class NewtonResult(NamedTuple):
     converged: jax.Array  # bool
 
 
+def _solve(A, b):
+    """A^-1 b; 3x3 systems by Cramer's rule (vmapped over an ensemble, batched LAPACK calls on 3x3
+    matrices cost more than the rest of an LGVI step)."""
+    if A.shape != (3, 3):
+        return jnp.linalg.solve(A, b)
+    c0, c1, c2 = A[:, 0], A[:, 1], A[:, 2]
+    c12 = jnp.cross(c1, c2)
+    return jnp.stack([b @ c12, c0 @ jnp.cross(b, c2), c0 @ jnp.cross(c1, b)]) / (c0 @ c12)
+
+
 def newton_solve(F, x0, tol: float = DEFAULT_TOL, max_iter: int = DEFAULT_MAX_ITER) -> NewtonResult:
     shape = jnp.shape(x0)
     x0 = jnp.ravel(jnp.asarray(x0))
@@ -45,7 +55,7 @@ def newton_solve(F, x0, tol: float = DEFAULT_TOL, max_iter: int = DEFAULT_MAX_IT
 
     def body(carry):
         x, it, _, _ = carry
-        dx = jnp.linalg.solve(jax.jacfwd(flat_F)(x), flat_F(x))
+        dx = _solve(jax.jacfwd(flat_F)(x), flat_F(x))
         x_new = x - dx
         size = jnp.max(jnp.abs(dx))
         done = size <= tol * (1.0 + jnp.max(jnp.abs(x_new)))

@@ -50,6 +50,17 @@ class Suite:
     info: dict = field(default_factory=dict)  # derived, suite-specific numbers (e.g. predicted rates)
     pose: Callable | None = None  # q block -> (positions, xyzw quaternions) for the log; None: point mass
     error_metric: str = "final_position_error"  # the summary metric convergence studies fit
+    # options the suite's setting needs, per integrator family or name (explicit options win), e.g. a finer
+    # initial guess where one step spans a whole orbit
+    integrator_options: dict = field(default_factory=dict)
+
+    def options_for(self, name: str, options: dict | None = None) -> dict:
+        """The suite's options for integrator ``name`` (by family, then by name), updated by ``options``."""
+        from integrators.registry import family_of
+
+        member = family_of(name)
+        base = dict(self.integrator_options.get(member[0].name, {}) if member else {})
+        return base | self.integrator_options.get(name, {}) | dict(options or {})
 
     def problem_for(self, method):
         """The first formulation ``method`` can integrate; TypeError if none."""

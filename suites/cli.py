@@ -102,7 +102,9 @@ def cmd_run(args) -> int:
         _check_integrator(name)
     results = runner.run_suite(suite, args.integrator, args.h, args.steps, progress=_progress,
                                log_dir=_log_dir(args), log_every=args.log_every)
-    shown = [k for k in suite.metric_docs if k != "newton_iterations_max"]
+    bodies = [k[len("final_"):-len("_model_error_km")] for k in suite.metric_docs if k.endswith("_model_error_km")]
+    per_body = {f"final_{b}_{kind}_km" for b in bodies for kind in _BODY_ERRORS}
+    shown = [k for k in suite.metric_docs if k != "newton_iterations_max" and k not in per_body]
     table = Table(title=f"{suite.name} {suite.params}  h = {args.h or suite.h}, steps = {args.steps or suite.n_steps}")
     for col in ["integrator", *shown, "wall_time_s", "compile_time_s"]:
         table.add_column(col, justify="right")
@@ -113,12 +115,52 @@ def cmd_run(args) -> int:
         table.add_row(r.integrator, *(_fmt(r.metrics.get(k)) for k in shown), _fmt(r.wall_time_s),
                       _fmt(r.compile_time_s))
     out.print(table)
+    if bodies:
+        out.print(_body_table(suite, results, bodies))
     out.print(f"reference: {suite.reference_provenance}")
     for r in results:
         if r.log_path:
             out.print(f"log: {r.log_path}")
     if args.json:
         _write_json(args.json, runner.run_json(suite, results))
+    return 0
+
+
+_BODY_ERRORS = ("error", "integrator_error", "model_error")
+
+
+def _body_table(suite, results, bodies) -> Table:
+    """Per-body final errors (km): total vs the ephemeris = integrator error + model error (in norm)."""
+    table = Table(title=f"{suite.name}: final heliocentric errors (km) at t = {results[0].h * results[0].steps:g}")
+    for col in ("integrator", "body", "vs DE421", "integrator error (vs model truth)", "model error (truth vs DE421)"):
+        table.add_column(col, justify="right")
+    for r in results:
+        if r.error:
+            continue
+        for b in bodies:
+            table.add_row(r.integrator, b, *(_fmt(r.metrics.get(f"final_{b}_{kind}_km")) for kind in _BODY_ERRORS))
+    return table
+
+
+def cmd_peers(args) -> int:
+    from suites import peers
+
+    if args.years <= peers.TRUTH_YEARS:
+        raise SystemExit(f"geomint: --years must exceed {peers.TRUTH_YEARS:g} (the model-truth check time)")
+    if not peers.rebound_available():
+        out.print("[yellow]REBOUND is not installed (pip install -e '.[peers]'): geomint rows only, "
+                  "no model-truth errors[/yellow]")
+    rows = peers.peer_table(args.years, progress=_progress)
+    table = Table(title=f"solar_outer over {args.years:g} years (warm wall time; compile apart)")
+    for col in ("package", "method", "h (days)", "wall time (s)", "compile (s)", "final rel. energy error",
+                "max position error at 1e3 yr vs IAS15 (km)"):
+        table.add_column(col, justify="right")
+    for r in rows:
+        table.add_row(r.package, r.method, _fmt(r.h_days), _fmt(r.wall_time_s), _fmt(r.compile_time_s),
+                      _fmt(r.final_rel_energy_error), _fmt(r.position_error_km_1e3yr))
+    out.print(table)
+    if args.json:
+        _write_json(args.json, peers.rows_json(rows))
     return 0
 
 
@@ -315,6 +357,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--plot", metavar="PATH", help="write a PNG of the error curve and the predicted slope")
     _add_log_options(p)
     p.set_defaults(func=cmd_converge)
+
+    p = sub.add_parser("peers", help="outer solar system: geomint's symplectic methods vs REBOUND, one table")
+    p.add_argument("--years", type=float, default=1e5, help="span in years (default 1e5)")
+    p.add_argument("--json", metavar="PATH", help="write the rows as JSON")
+    p.set_defaults(func=cmd_peers)
 
     p = sub.add_parser("inspect", help="channels, counts, time range, metadata and metrics of a run log")
     p.add_argument("log", metavar="LOG.mcap")

@@ -88,7 +88,7 @@ def run_one(suite: Suite, name: str, h: float | None = None, n_steps: int | None
 
     With ``log_dir`` the run is logged to a new MCAP there as it goes (see suites/log_mcap.py).
     """
-    options = dict(options or {})
+    options = suite.options_for(name, options)
     h = suite.h if h is None else h
     n_steps = suite.n_steps if n_steps is None else n_steps
     method = integrators.get(name, **options)
@@ -102,8 +102,9 @@ def run_one(suite: Suite, name: str, h: float | None = None, n_steps: int | None
         result.log_path = log_path(log_dir, suite, name, h)
         run = {"params": suite.params, "options": options, "h": repr(float(h)), "steps": str(n_steps),
                "reference": suite.reference_provenance}
+        n_bodies = suite.pose(q0[None])[0].shape[1] if suite.pose else 1
         log = RunLog(result.log_path, suite=suite.name, integrator=name, run=run, q_size=q0.size, p_size=p0.size,
-                     invariant_names=names, pose=suite.pose, log_every=log_every)
+                     invariant_names=names, n_bodies=n_bodies, pose=suite.pose, log_every=log_every)
 
     def on_segment(first, times, q, p):
         log.write_steps(np.arange(first, first + len(times)), times, q, p, _block_metrics(suite, times, q, p))

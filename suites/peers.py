@@ -1,0 +1,136 @@
+"""Peers on the outer solar system: geomint's symplectic methods against REBOUND's integrators, one table.
+
+    geomint peers [--years 1e5] [--json PATH]
+
+Every method integrates the ``solar_outer`` model (Sun with the inner planets, Jupiter..Neptune; DE421
+initial state at J2000, GMs from the ephemeris) for ``years``; a row records the warm wall time (compile
+excluded, reported apart), the final relative energy error, and the largest body-position error after
+10^3 years against REBOUND's IAS15 run to that time (the model truth: same model, machine-precision
+integrator).  REBOUND (Rein & Liu 2012; WHFast: Rein & Tamayo 2015; SABA: Laskar & Robutel 2001,
+Rein, Tamayo & Brown 2019; IAS15: Rein & Spiegel 2015) is the optional extra ``peers``; heyoka is not
+installed here (104 MB) and is left out.  Wisdom-Holman methods split Kepler motion from the
+interactions (exact for two bodies), geomint's compositions split kinetic from potential energy: at the
+same h the Sun's dominance costs the latter about the mass ratio, which is what bounds the comparison.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import time
+from collections.abc import Callable
+from dataclasses import asdict, dataclass
+
+import numpy as np
+
+import integrators
+from integrators import integrate
+from suites import solar_system
+
+DAYS_PER_YEAR = 365.25
+TRUTH_YEARS = 1e3
+
+# (integrator, h in days): settings where each method is stable and resolves Jupiter (4333-day period)
+GEOMINT = (("stormer-verlet", 50.0), ("yoshida-4", 100.0), ("yoshida-6", 200.0), ("kahan-li-8", 200.0),
+           ("kahan-li-8", 100.0), ("sprk-gauss-4", 400.0))
+REBOUND = (("whfast", 200.0), ("whckl", 200.0), ("saba(10,6,4)", 200.0), ("ias15", None))
+
+
+@dataclass
+class Row:
+    package: str
+    method: str
+    h_days: float | None
+    years: float
+    wall_time_s: float
+    compile_time_s: float
+    final_rel_energy_error: float
+    position_error_km_1e3yr: float  # max over bodies, against the IAS15 model truth
+
+
+def rebound_available() -> bool:
+    return importlib.util.find_spec("rebound") is not None
+
+
+def _simulation(method: str, h: float | None):
+    import rebound
+
+    data, spec = solar_system.reference_data(), solar_system._model("outer")
+    sim = rebound.Simulation()
+    sim.G = 1.0
+    for gm, s in zip(spec.gm, data["state0_outer"]):
+        sim.add(m=gm, x=s[0], y=s[1], z=s[2], vx=s[3], vy=s[4], vz=s[5])
+    if method == "whckl":  # WHFast with the lazy implementer's kernel and a 17th-order corrector
+        sim.integrator = "whfast"
+        sim.integrator.kernel, sim.integrator.corrector = "lazy", 17
+    elif method.startswith("saba"):
+        sim.integrator = "saba"
+        sim.integrator.type = method[len("saba"):].strip("()").replace(",", "_")
+    else:
+        sim.integrator = method
+    if method != "ias15":
+        sim.integrator.safe_mode = 0
+        sim.dt = h
+    sim.move_to_com()
+    return sim
+
+
+def _positions(sim) -> np.ndarray:
+    return np.array([[p.x, p.y, p.z] for p in sim.particles])
+
+
+def model_truth(t_days: float) -> np.ndarray:
+    """IAS15 positions (N, 3) of the outer model at t_days (exact finish time)."""
+    sim = _simulation("ias15", None)
+    sim.integrate(t_days, exact_finish_time=1)
+    return _positions(sim)
+
+
+def _truth_error(positions, truth) -> float:
+    return float(np.max(np.linalg.norm(positions - truth, axis=1)) * solar_system.AU_KM)
+
+
+def run_geomint(name: str, h: float, years: float) -> Row:
+    suite = solar_system.make_outer(h=h)
+    method = integrators.get(name, **suite.options_for(name))
+    problem = suite.problem_for(method)
+    energy = problem.invariants[0][1]
+    steps, near = round(years * DAYS_PER_YEAR / h), round(TRUTH_YEARS * DAYS_PER_YEAR / h)
+    traj = integrate(method, problem, suite.state0, h, steps)
+    error = np.nan  # both start from the model's barycentric state at rest, so positions compare directly
+    if rebound_available() and near <= steps:
+        error = _truth_error(traj.q[near].reshape(-1, 3), model_truth(near * h))
+    e0, e1 = float(energy(traj.q[0], traj.p[0])), float(energy(traj.q[-1], traj.p[-1]))
+    return Row("geomint", name, h, years, traj.wall_time_s, traj.compile_time_s, abs(e1 - e0) / abs(e0), error)
+
+
+def run_rebound(method: str, h: float | None, years: float) -> Row:
+    t_end, t_near = years * DAYS_PER_YEAR, TRUTH_YEARS * DAYS_PER_YEAR
+    sim = _simulation(method, h)
+    e0 = sim.energy()
+    t0 = time.perf_counter()
+    sim.integrate(t_near, exact_finish_time=1 if method == "ias15" else 0)
+    at_near, t_at = _positions(sim), sim.t
+    sim.integrate(t_end, exact_finish_time=0)
+    wall = time.perf_counter() - t0
+    return Row("rebound", method, h, years, wall, 0.0, abs(sim.energy() - e0) / abs(e0),
+               _truth_error(at_near, model_truth(t_at)))
+
+
+def peer_table(years: float = 1e5, progress: Callable | None = None) -> list[Row]:
+    """Every geomint and (if installed) REBOUND setting above, for ``years``."""
+    jobs = [("geomint", n, h) for n, h in GEOMINT]
+    if rebound_available():
+        jobs += [("rebound", n, h) for n, h in REBOUND]
+    rows = []
+    for i, (package, name, h) in enumerate(jobs):
+        if progress:
+            progress(i, len(jobs), f"{package} {name}")
+        rows.append(run_geomint(name, h, years) if package == "geomint" else run_rebound(name, h, years))
+    return rows
+
+
+def rows_json(rows: list[Row]) -> dict:
+    return {"schema": "geomint.peers/1", "suite": "solar_outer", "rows": [asdict(r) for r in rows]}
+
+
+__all__ = ["GEOMINT", "REBOUND", "Row", "model_truth", "peer_table", "rebound_available", "rows_json"]

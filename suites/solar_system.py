@@ -1,0 +1,208 @@
+"""Solar-system N-body suites against JPL's DE421 (seed 000: the spectral VI on the inner and outer systems).
+
+Point masses with the ephemeris's own GMs, G = 1, units AU and days, p = m v:
+
+    H(q, p) = sum_i |p_i|^2 / (2 m_i) - sum_{i<j} m_i m_j / |q_i - q_j|,   m_i = GM_i.
+
+- ``solar_inner``: Sun, Mercury, Venus, Earth-Moon barycentre, Mars from DE421 at J2000, h = 100 days,
+  100 steps (27.4 years); default integrator the spectral VI with 25 Chebyshev points.  Without the giants
+  the model misses their pull (10^5 km on the Earth-Moon barycentre over 27 years); ``giants=1`` adds
+  Jupiter to Neptune as separate bodies (model error 10^3 km, mostly Mercury's relativistic precession).
+- ``solar_outer``: the Sun with the inner planets' masses (their barycentre), Jupiter, Saturn, Uranus,
+  Neptune (``pluto=1`` adds Pluto), h = 1825 days, 10 steps (50 years, DE421's span from J2000); longer
+  runs (10^5 years and more) are for the energy behaviour, the DE421 errors being NaN past 2050.
+
+Errors are heliocentric (planet minus the first body, the Sun or the Sun with the inner planets), in km:
+total = integrator vs DE421, integrator error = integrator vs the model truth (the same point-mass model by
+REBOUND's IAS15 at machine precision, shipped), model error = model truth vs DE421 (what the model leaves
+out: the Moon as a body, asteroids, relativity).  All data come from ``reference_data/solar_system_de421.npz``
+(generator, versions and sha256 in its MANIFEST), sampled every 5 days: h must be a multiple of 5 days.
+"""
+
+from __future__ import annotations
+
+from functools import cache
+from types import SimpleNamespace
+
+import jax.numpy as jnp
+import numpy as np
+
+from integrators import HamiltonianProblem, LagrangianProblem
+from suites import metrics
+from suites.base import Param, Suite, load_reference
+
+REFERENCE = "solar_system_de421"
+AU_KM = 149597870.6996262  # DE421's AU (MANIFEST units), checked on load
+
+METRIC_DOCS_COMMON = {
+    "max_rel_energy_error": "max_k |H_k - H_0| / |H_0|",
+    "max_rel_angular_momentum_error": "max_k |L_k - L_0| / |L_0|, L = sum q_i x p_i",
+    "newton_iterations_mean": "mean Newton iterations per step (0 for explicit methods)",
+    "newton_iterations_max": "max Newton iterations in one step",
+}
+
+
+@cache
+def reference_data() -> dict:
+    data = load_reference(REFERENCE)
+    if abs(float(data["manifest"]["units"].split("AU = ")[1].split(" km")[0]) - AU_KM) > 1e-3:
+        raise RuntimeError(f"{REFERENCE}: its AU differs from {AU_KM} km; regenerate or update AU_KM")
+    return data
+
+
+def _key(name: str) -> str:
+    return name.lower().replace("-", "_").replace(" + ", "_")
+
+
+def n_body_problems(gm, name: str):
+    """The Hamiltonian (separable) and Lagrangian N-body problems with masses gm (G = 1), q = (3N,)."""
+    m = jnp.asarray(gm)
+    n = len(gm)
+    i, j = np.triu_indices(n, 1)
+
+    def potential(q):
+        x = q.reshape(n, 3)
+        d = x[i] - x[j]
+        return -jnp.sum(m[i] * m[j] / jnp.sqrt(jnp.sum(d * d, axis=1)))
+
+    def hamiltonian(q, p):
+        return 0.5 * jnp.sum(p.reshape(n, 3) ** 2 / m[:, None]) + potential(q)
+
+    def lagrangian(q, v):
+        return 0.5 * jnp.sum(m[:, None] * v.reshape(n, 3) ** 2) - potential(q)
+
+    def angular_momentum(q, p):
+        return jnp.sum(jnp.cross(q.reshape(n, 3), p.reshape(n, 3)), axis=0)
+
+    invariants = (("energy", hamiltonian), ("angular_momentum", angular_momentum))
+    return (HamiltonianProblem(hamiltonian, dim=3 * n, separable=True, invariants=invariants, name=name),
+            LagrangianProblem(lagrangian, dim=3 * n, invariants=invariants, name=name))
+
+
+@cache
+def _model(model: str):
+    data = reference_data()
+    groups = data["manifest"]["models"][model]["bodies"]
+    members = [[data["manifest"]["bodies"].index(b) for b in g.split(" + ")] for g in groups]
+    gm = np.array([data["gm"][idx].sum() for idx in members])
+    hamiltonian, lagrangian = n_body_problems(tuple(gm), f"solar_{model}")
+    return SimpleNamespace(groups=groups, members=members, gm=gm, hamiltonian=hamiltonian, lagrangian=lagrangian)
+
+
+def _heliocentric(x):
+    """(k, N, 3) positions minus the first body's."""
+    return x - x[:, :1]
+
+
+def _sample(data, array, times):
+    """Rows of ``array`` (on the 5-day grid from 0) at ``times``; NaN past its end."""
+    step = data["manifest"]["sample_step"]
+    index = np.rint(np.asarray(times) / step).astype(int)
+    if np.any(np.abs(index * step - times) > 1e-6):
+        raise ValueError(f"the DE421 extract is sampled every {step:g} days; times must be multiples of it.")
+    out = np.full((len(index), *array.shape[1:]), np.nan)
+    inside = index < len(array)
+    out[inside] = array[index[inside]]
+    return out
+
+
+def _make(model: str, suite_name: str, h: float, n_steps: int, integrators: tuple, params: dict) -> Suite:
+    data, spec = reference_data(), _model(model)
+    n = len(spec.gm)
+    state0 = data[f"state0_{model}"]
+    q0, p0 = state0[:, :3].ravel(), (spec.gm[:, None] * state0[:, 3:]).ravel()
+    de421 = np.stack([np.tensordot(data["gm"][idx], data["positions"][:, idx], axes=(0, 1)) / data["gm"][idx].sum()
+                      for idx in spec.members], axis=1)
+    truth = data[f"truth_{model}"]
+    planets = [_key(g) for g in spec.groups[1:]]
+
+    def reference(times):
+        return _sample(data, de421, times).reshape(len(times), 3 * n), None
+
+    def suite_metrics(times, q, p):
+        x = _heliocentric(np.asarray(q).reshape(len(q), n, 3))
+        ref = _heliocentric(_sample(data, de421, times))
+        model_truth = _heliocentric(_sample(data, truth, times))
+        total = np.linalg.norm(x - ref, axis=2)[:, 1:] * AU_KM
+        integrator = np.linalg.norm(x - model_truth, axis=2)[:, 1:] * AU_KM
+        model_err = np.linalg.norm(model_truth - ref, axis=2)[:, 1:] * AU_KM
+        per_step = {
+            **{f"{planet}_error_km": total[:, i] for i, planet in enumerate(planets)},
+            **metrics.invariant_errors(spec.hamiltonian.invariants, jnp.asarray(q), jnp.asarray(p),
+                                       relative={"energy", "angular_momentum"}),
+        }
+        summary = {}
+        for i, planet in enumerate(planets):
+            summary[f"final_{planet}_error_km"] = float(total[-1, i])
+            summary[f"final_{planet}_integrator_error_km"] = float(integrator[-1, i])
+            summary[f"final_{planet}_model_error_km"] = float(model_err[-1, i])
+        summary["max_rel_energy_error"] = float(per_step["energy_error"].max())
+        summary["max_rel_angular_momentum_error"] = float(per_step["angular_momentum_error"].max())
+        return per_step, summary
+
+    metric_docs = {}
+    for planet in planets:
+        metric_docs[f"final_{planet}_error_km"] = f"heliocentric |{planet} - DE421| at t_N (km)"
+        metric_docs[f"final_{planet}_integrator_error_km"] = f"heliocentric |{planet} - model truth (IAS15)| (km)"
+        metric_docs[f"final_{planet}_model_error_km"] = f"heliocentric |model truth - DE421| for {planet} (km)"
+    metric_docs.update(METRIC_DOCS_COMMON)
+
+    def pose(q):  # barycentric positions in AU, one body each
+        pos = np.asarray(q).reshape(len(q), n, 3)
+        quat = np.zeros((len(q), n, 4))
+        quat[..., 3] = 1.0
+        return pos, quat
+
+    first = planets[0]
+    return Suite(
+        name=suite_name, params=params, problems=(spec.lagrangian, spec.hamiltonian), state0=(q0, p0), h=h,
+        n_steps=n_steps, integrators=integrators, reference=reference,
+        reference_provenance=f"JPL DE421 (PyPI de421, jplephem) and the {model} model's IAS15 truth (REBOUND), "
+                             "reference_data/solar_system_de421.npz",
+        metrics=suite_metrics, metric_docs=metric_docs, info={"model": model, "bodies": spec.groups},
+        pose=pose, error_metric=f"final_{first}_integrator_error_km",
+        # one 100-day step spans more than Mercury's orbit: the RK4 initial guess needs finer substeps, or
+        # Newton may settle on a spurious solution (it did for spectral-legendre-25 with the default 8)
+        integrator_options={family: {"guess_substeps": 32}
+                            for family in ("spectral-cheb", "spectral-legendre")},
+    )
+
+
+def _flag(name: str, value) -> bool:
+    if value not in (0, 1, 0.0, 1.0, True, False):
+        raise ValueError(f"`{name}` must be 0 or 1, got {value!r}.")
+    return bool(value)
+
+
+INNER_PARAMS = {"giants": Param(0.0, "1 adds Jupiter, Saturn, Uranus and Neptune as separate bodies (0 or 1)")}
+OUTER_PARAMS = {"pluto": Param(0.0, "1 adds Pluto (0 or 1)")}
+# h = 100 days exceeds Mercury's period (88 days): only the spectral VIs resolve it; Kahan-Li shows it.
+INNER_INTEGRATORS = ("spectral-cheb-25", "spectral-legendre-25", "kahan-li-8")
+OUTER_INTEGRATORS = ("spectral-cheb-25", "sprk-gauss-4", "kahan-li-8", "yoshida-4")
+
+
+def make_inner(giants: float = 0.0, h: float = 100.0, n_steps: int = 100) -> Suite:
+    """Sun + Mercury..Mars (``giants=1``: + Jupiter..Neptune), from DE421 at J2000."""
+    model = "inner_all" if _flag("giants", giants) else "inner"
+    return _make(model, "solar_inner", h, n_steps, INNER_INTEGRATORS, {"giants": float(giants)})
+
+
+def make_outer(pluto: float = 0.0, h: float = 1825.0, n_steps: int = 10) -> Suite:
+    """Sun with the inner planets + Jupiter..Neptune (``pluto=1``: + Pluto), from DE421 at J2000."""
+    model = "outer_pluto" if _flag("pluto", pluto) else "outer"
+    return _make(model, "solar_outer", h, n_steps, OUTER_INTEGRATORS, {"pluto": float(pluto)})
+
+
+def _default_h0(order, **_params):
+    raise ValueError("solar-system suites have no `--vary h` study yet; use the Kepler suite for orders.")
+
+
+INNER = SimpleNamespace(PARAMS=INNER_PARAMS, make=make_inner, DEFAULT_INTEGRATORS=INNER_INTEGRATORS,
+                        CONVERGE_H={"t_end": 100 * 100.0}, CONVERGE_NODES={"h": 100.0, "n_steps": 100,
+                                                                           "nodes": "4:40"},
+                        default_h0=_default_h0)
+OUTER = SimpleNamespace(PARAMS=OUTER_PARAMS, make=make_outer, DEFAULT_INTEGRATORS=OUTER_INTEGRATORS,
+                        CONVERGE_H={"t_end": 18250.0}, CONVERGE_NODES={"h": 1825.0, "n_steps": 10, "nodes": "4:40"},
+                        default_h0=_default_h0)
+
+__all__ = ["INNER", "OUTER", "make_inner", "make_outer", "n_body_problems", "reference_data"]
