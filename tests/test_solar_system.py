@@ -1,7 +1,6 @@
 """Solar-system suites against DE421: the shipped extract, the model truths, the model/integrator split."""
 
 import importlib.util
-import sys
 
 import numpy as np
 import pytest
@@ -12,8 +11,10 @@ from integrators import integrate
 from suites import cli, metrics, runner, solar_system
 from suites.base import REFERENCE_DIR
 
-sys.path.insert(0, str(REFERENCE_DIR))
-import generate_solar_system  # noqa: E402 -- the generator lives with the data it writes
+# the generator lives with the data it writes, outside the packages
+_spec = importlib.util.spec_from_file_location("generate_solar_system", REFERENCE_DIR / "generate_solar_system.py")
+generate_solar_system = importlib.util.module_from_spec(_spec)
+_spec.loader.exec_module(generate_solar_system)
 
 
 def test_extract_round_trips_to_de421():
