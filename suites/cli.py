@@ -5,6 +5,7 @@
     geomint converge SUITE --integrator NAME --vary {h,nodes} [--nodes A:B] [--h0 H] [--halvings K]
                      [--param K=V ...] [--json PATH] [--plot PATH]
     geomint work-precision [--orbits N] [--json PATH]
+    geomint peers [--years Y] [--json PATH]
     geomint inspect LOG.mcap [--json]
     geomint view LOG.mcap [--rrd OUT.rrd]
     geomint replay LOG.mcap
