@@ -7,8 +7,8 @@ initial state at J2000, GMs from the ephemeris) for ``years``; a row records the
 excluded, reported apart), the final relative energy error, and the largest body-position error after
 10^3 years against REBOUND's IAS15 run to that time (the model truth: same model, machine-precision
 integrator).  REBOUND (Rein & Liu 2012; WHFast: Rein & Tamayo 2015; SABA: Laskar & Robutel 2001,
-Rein, Tamayo & Brown 2019; IAS15: Rein & Spiegel 2015) is the optional extra ``peers``; heyoka is not
-installed here (104 MB) and is left out.  Wisdom-Holman methods split Kepler motion from the
+Rein, Tamayo & Brown 2019; IAS15: Rein & Spiegel 2015) and heyoka (Biscani & Izzo, MNRAS 497, 2020;
+Taylor's method, tolerance 1e-15) are the optional extra ``peers``; rows of a missing one are left out.  Wisdom-Holman methods split Kepler motion from the
 interactions (exact for two bodies), geomint's compositions split kinetic from potential energy: at the
 same h the Sun's dominance costs the latter about the mass ratio, which is what bounds the comparison.
 """
@@ -49,6 +49,10 @@ class Row:
 
 def rebound_available() -> bool:
     return importlib.util.find_spec("rebound") is not None
+
+
+def heyoka_available() -> bool:
+    return importlib.util.find_spec("heyoka") is not None
 
 
 def _simulation(method: str, h: float | None):
@@ -116,16 +120,45 @@ def run_rebound(method: str, h: float | None, years: float) -> Row:
                _truth_error(at_near, model_truth(t_at)))
 
 
+def run_heyoka(years: float, tol: float = 1e-15) -> Row:
+    """heyoka's adaptive Taylor integrator on the same model (compile timed apart)."""
+    import heyoka as hy
+
+    data, spec = solar_system.reference_data(), solar_system._model("outer")
+    n, masses = len(spec.gm), [float(m) for m in spec.gm]
+    t0 = time.perf_counter()
+    equations = hy.model.nbody(n, masses=masses, Gconst=1.0)
+    ta = hy.taylor_adaptive(equations, data["state0_outer"].ravel().copy(), tol=tol, compact_mode=True)
+    energy = hy.cfunc([hy.model.nbody_energy(n, masses=masses, Gconst=1.0)], vars=[v for v, _ in equations])
+    compile_time = time.perf_counter() - t0
+    e0 = float(energy(ta.state)[0])
+    t0 = time.perf_counter()
+    ta.propagate_until(TRUTH_YEARS * DAYS_PER_YEAR)
+    at_near = ta.state.reshape(n, 6)[:, :3].copy()
+    ta.propagate_until(years * DAYS_PER_YEAR)
+    wall = time.perf_counter() - t0
+    error = _truth_error(at_near, model_truth(TRUTH_YEARS * DAYS_PER_YEAR)) if rebound_available() else np.nan
+    return Row("heyoka", f"taylor tol {tol:g}", None, years, wall, compile_time,
+               abs(float(energy(ta.state)[0]) - e0) / abs(e0), error)
+
+
 def peer_table(years: float = 1e5, progress: Callable | None = None) -> list[Row]:
     """Every geomint and (if installed) REBOUND setting above, for ``years``."""
     jobs = [("geomint", n, h) for n, h in GEOMINT]
     if rebound_available():
         jobs += [("rebound", n, h) for n, h in REBOUND]
+    if heyoka_available():
+        jobs.append(("heyoka", "taylor", None))
     rows = []
     for i, (package, name, h) in enumerate(jobs):
         if progress:
             progress(i, len(jobs), f"{package} {name}")
-        rows.append(run_geomint(name, h, years) if package == "geomint" else run_rebound(name, h, years))
+        if package == "geomint":
+            rows.append(run_geomint(name, h, years))
+        elif package == "rebound":
+            rows.append(run_rebound(name, h, years))
+        else:
+            rows.append(run_heyoka(years))
     return rows
 
 
@@ -133,4 +166,5 @@ def rows_json(rows: list[Row]) -> dict:
     return {"schema": "geomint.peers/1", "suite": "solar_outer", "rows": [asdict(r) for r in rows]}
 
 
-__all__ = ["GEOMINT", "REBOUND", "Row", "model_truth", "peer_table", "rebound_available", "rows_json"]
+__all__ = ["GEOMINT", "REBOUND", "Row", "heyoka_available", "model_truth", "peer_table", "rebound_available",
+           "rows_json", "run_geomint", "run_heyoka", "run_rebound"]

@@ -4,8 +4,8 @@
     pytest tests/benchmarks/test_solar_peers_bench.py --benchmark-enable -m slow  # 10^5 years
     geomint peers --years 1e5                                                     # the README's table
 
-One run of each setting of suites/peers.py; REBOUND cases skip with the reason when the ``peers`` extra
-is not installed.
+One run of each setting of suites/peers.py; REBOUND and heyoka cases skip with the reason when the
+``peers`` extra is not installed.
 """
 
 import numpy as np
@@ -37,4 +37,12 @@ def test_rebound(benchmark, method, h, years):
     if not peers.rebound_available():
         pytest.skip("REBOUND is not installed (pip install -e '.[peers]')")
     row = benchmark.pedantic(peers.run_rebound, args=(method, h, years), rounds=1, iterations=1)
+    _record(benchmark, row)
+
+
+@pytest.mark.parametrize("years", YEARS, ids=["1e4yr", "1e5yr"])
+def test_heyoka(benchmark, years):
+    if not peers.heyoka_available():
+        pytest.skip("heyoka is not installed (pip install -e '.[peers]')")
+    row = benchmark.pedantic(peers.run_heyoka, args=(years,), rounds=1, iterations=1)
     _record(benchmark, row)
