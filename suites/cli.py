@@ -6,6 +6,10 @@
                      [--param K=V ...] [--json PATH] [--plot PATH]
     geomint work-precision [--orbits N] [--json PATH]
     geomint peers [--years Y] [--json PATH]
+    geomint bench [--quick] [--json PATH]
+    geomint dashboard BENCH.json [...] [--converge STUDY.json ...] --out DIR
+    geomint export-gab BENCH.json -o OUT.json
+    geomint gate BASE.json NEW.json [--time-tolerance 10%] [--accuracy-tolerance 2x]
     geomint inspect LOG.mcap [--json]
     geomint view LOG.mcap [--rrd OUT.rrd]
     geomint replay LOG.mcap
@@ -163,6 +167,69 @@ def cmd_peers(args) -> int:
     if args.json:
         _write_json(args.json, peers.rows_json(rows))
     return 0
+
+
+def cmd_bench(args) -> int:
+    import subprocess
+
+    matrix = Path(__file__).resolve().parents[1] / "tests" / "benchmarks" / "test_matrix_bench.py"
+    if not matrix.exists():
+        raise SystemExit(f"geomint: {matrix} not found: `geomint bench` runs from a source checkout "
+                         "(pip install -e .)")
+    command = [sys.executable, "-m", "pytest", str(matrix), "--benchmark-enable", "-q", "-p", "no:cacheprovider",
+               "-m", "quick" if args.quick else ""]
+    if args.json:
+        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
+        command.append(f"--benchmark-json={args.json}")
+    return subprocess.call(command, cwd=matrix.parents[2])
+
+
+def cmd_dashboard(args) -> int:
+    from suites import dashboard
+
+    try:
+        page = dashboard.build(args.bench, args.out, args.converge or ())
+    except ValueError as exc:
+        raise SystemExit(f"geomint: {exc}") from None
+    err.print(f"wrote {page}")
+    return 0
+
+
+def cmd_export_gab(args) -> int:
+    from suites import bench
+
+    try:
+        entries = bench.export_gab(bench.load_run(args.bench))
+        bench.validate_gab(entries)
+    except ValueError as exc:
+        raise SystemExit(f"geomint: {exc}") from None
+    Path(args.output).parent.mkdir(parents=True, exist_ok=True)
+    Path(args.output).write_text(json.dumps(entries, indent=1) + "\n")
+    err.print(f"wrote {args.output}: {len(entries)} entries")
+    return 0
+
+
+def cmd_gate(args) -> int:
+    from suites import bench
+
+    try:
+        time_tol = bench.parse_tolerance(args.time_tolerance, "time")
+        acc_tol = bench.parse_tolerance(args.accuracy_tolerance, "accuracy")
+        base, new = bench.load_run(args.base), bench.load_run(args.new)
+    except ValueError as exc:
+        raise SystemExit(f"geomint: {exc}") from None
+    regressions = bench.gate(base, new, time_tol, acc_tol, args.accuracy_floor)
+    if not regressions:
+        out.print(f"gate: no regression in {len(base['cases'])} cases (time within {args.time_tolerance}, "
+                  f"accuracy within {args.accuracy_tolerance})")
+        return 0
+    table = Table(title=f"gate: {len(regressions)} regression(s) of {args.new} against {args.base}")
+    for col in ("case", "kind", "metric", "base", "new"):
+        table.add_column(col, justify="right")
+    for r in regressions:
+        table.add_row(r.case, r.kind, r.metric, _fmt(r.base), _fmt(r.new))
+    out.print(table)
+    return 1
 
 
 def _log_dir(args):
@@ -358,6 +425,31 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--plot", metavar="PATH", help="write a PNG of the error curve and the predicted slope")
     _add_log_options(p)
     p.set_defaults(func=cmd_converge)
+
+    p = sub.add_parser("bench", help="run the benchmark matrix through pytest-benchmark")
+    p.add_argument("--quick", action="store_true", help="the quick cases only (within 2 minutes on 2 cores)")
+    p.add_argument("--json", metavar="PATH", help="write pytest-benchmark's JSON there")
+    p.set_defaults(func=cmd_bench)
+
+    p = sub.add_parser("dashboard", help="a static HTML dashboard from benchmark JSON files")
+    p.add_argument("bench", nargs="+", metavar="BENCH.json")
+    p.add_argument("--converge", action="append", metavar="STUDY.json", help="a `geomint converge --json` file")
+    p.add_argument("--out", required=True, metavar="DIR")
+    p.set_defaults(func=cmd_dashboard)
+
+    p = sub.add_parser("export-gab", help="github-action-benchmark customSmallerIsBetter JSON (time and accuracy)")
+    p.add_argument("bench", metavar="BENCH.json")
+    p.add_argument("-o", "--output", required=True, metavar="OUT.json")
+    p.set_defaults(func=cmd_export_gab)
+
+    p = sub.add_parser("gate", help="exit 1 on a slower or less accurate case (or a NaN or missing one)")
+    p.add_argument("base", metavar="BASE.json")
+    p.add_argument("new", metavar="NEW.json")
+    p.add_argument("--time-tolerance", default="10%", help="allowed relative slow-down of the median (10%%)")
+    p.add_argument("--accuracy-tolerance", default="2x", help="allowed factor on each accuracy metric (2x)")
+    p.add_argument("--accuracy-floor", type=float, default=1e-13,
+                   help="metrics below this (round-off) count as equal to it (1e-13)")
+    p.set_defaults(func=cmd_gate)
 
     p = sub.add_parser("peers", help="outer solar system: geomint's symplectic methods vs REBOUND, one table")
     p.add_argument("--years", type=float, default=1e5, help="span in years (default 1e5)")

@@ -1,0 +1,176 @@
+"""A static benchmark dashboard: one HTML page with PNG plots, no server, no network, no script.
+
+    geomint dashboard BENCH.json [BENCH2.json ...] [--converge STUDY.json ...] --out DIR
+
+From the newest run (by its datetime): a table per suite (median time, ratio to the suite's fastest case,
+the suite's error metric, the maximum relative energy error) and a work-precision plot (error against
+time, one marker per integrator setting).  With several runs: trend lines of time and error per case,
+run by run (ordered by datetime; labelled by commit).  With ``geomint converge --json`` studies:
+their convergence plots.
+"""
+
+from __future__ import annotations
+
+import html
+import json
+import math
+from pathlib import Path
+
+from suites import bench
+
+
+def _plt():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def _error_of(case: dict, metric: str | None):
+    value = case["accuracy"].get(metric) if metric else None
+    return float(value) if isinstance(value, (int, float)) and math.isfinite(value) else None
+
+
+def _suites(run: dict) -> dict:
+    out: dict = {}
+    for name, case in run["cases"].items():
+        out.setdefault(case.get("suite") or "other", {})[name] = case
+    return out
+
+
+def _error_metric(cases: dict) -> str | None:
+    """The suite's own error metric (recorded by the matrix), else the first final_* one."""
+    for case in cases.values():
+        if case.get("error_metric") in case["accuracy"]:
+            return case["error_metric"]
+        for key in ("final_position_error", "final_body_momentum_error", "final_attitude_error"):
+            if key in case["accuracy"]:
+                return key
+        errors = [k for k in case["accuracy"] if k.startswith("final_")]
+        if errors:
+            return errors[0]
+    return None
+
+
+def _work_precision(suite: str, cases: dict, metric: str, path: Path) -> bool:
+    points = [(c["median"], _error_of(c, metric), c.get("integrator") or n) for n, c in cases.items()]
+    points = [p for p in points if p[1] is not None and p[1] > 0]
+    if not points:
+        return False
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(6, 4.2))
+    for t, e, label in points:
+        ax.loglog(t, e, "o")
+        ax.annotate(label, (t, e), fontsize=7, xytext=(3, 3), textcoords="offset points")
+    ax.set_xlabel("median wall time per run (s)")
+    ax.set_ylabel(metric)
+    ax.set_title(f"{suite}: work-precision")
+    ax.grid(True, which="both", alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return True
+
+
+def _trend(suite: str, runs: list[dict], metric: str | None, path: Path) -> bool:
+    names = sorted({n for r in runs for n, c in r["cases"].items() if (c.get("suite") or "other") == suite})
+    if len(runs) < 2 or not names:
+        return False
+    plt = _plt()
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4.2))
+    labels = [(r["commit"] or r["datetime"] or Path(r["path"]).stem)[:10] for r in runs]
+    x = list(range(len(runs)))
+    for name in names:
+        times = [r["cases"][name]["median"] if name in r["cases"] else math.nan for r in runs]
+        errors = [(_error_of(r["cases"][name], metric) if name in r["cases"] else None) for r in runs]
+        label = runs[-1]["cases"].get(name, {}).get("integrator") or name
+        axes[0].semilogy(x, times, "o-", label=label)
+        axes[1].semilogy(x, [math.nan if e is None or e <= 0 else e for e in errors], "o-", label=label)
+    for ax, ylabel in zip(axes, ("median wall time (s)", metric or "error")):
+        ax.set_xticks(x, labels, rotation=30, fontsize=7)
+        ax.set_ylabel(ylabel)
+        ax.grid(True, alpha=0.3)
+    axes[0].legend(fontsize=6)
+    fig.suptitle(f"{suite}: trend over {len(runs)} runs")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return True
+
+
+def _convergence(study: dict, path: Path) -> bool:
+    points = [p for p in study.get("points", []) if isinstance(p.get("error"), (int, float)) and p["error"] > 0]
+    if not points:
+        return False
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(6, 4.2))
+    if study.get("vary") == "nodes":
+        ax.semilogy([p["nodes"] for p in points], [p["error"] for p in points], "o-")
+        ax.set_xlabel("nodes")
+    else:
+        ax.loglog([p["h"] for p in points], [p["error"] for p in points], "o-")
+        ax.set_xlabel("h")
+    ax.set_ylabel("error")
+    ax.set_title(f"{study.get('suite', '?')}: {study.get('integrator', '?')}, vary {study.get('vary', '?')}")
+    ax.grid(True, which="both", alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return True
+
+
+def _fmt(x) -> str:
+    return "-" if x is None or (isinstance(x, float) and not math.isfinite(x)) else f"{x:.3g}"
+
+
+def build(bench_files, out_dir, converge_files=()) -> Path:
+    """Write DIR/index.html and its PNGs; return the page's path."""
+    if not bench_files:
+        raise ValueError("give at least one benchmark JSON file")
+    runs = sorted((bench.load_run(p) for p in bench_files), key=lambda r: r["datetime"])
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    latest = runs[-1]
+    e = html.escape
+    parts = ["<!DOCTYPE html>", '<html lang="en"><head><meta charset="utf-8"><title>geomint benchmarks</title>',
+             "<style>body{font-family:sans-serif;margin:2em;max-width:1200px}table{border-collapse:collapse;"
+             "margin:1em 0}td,th{border:1px solid #ccc;padding:3px 8px;text-align:right}th{background:#eee}"
+             "td:first-child{text-align:left}img{max-width:100%}</style></head><body>",
+             "<h1>geomint benchmarks</h1>",
+             f"<p>Newest run: {e(latest['path'])} ({e(latest['datetime'])}, commit {e(str(latest['commit']))}); "
+             f"{len(runs)} run(s) in all.</p>"]
+    for suite, cases in sorted(_suites(latest).items()):
+        metric = _error_metric(cases)
+        fastest = min(c["median"] for c in cases.values())
+        parts.append(f"<h2>{e(suite)}</h2><table><tr><th>integrator</th><th>h</th><th>steps</th>"
+                     f"<th>median time (s)</th><th>x fastest</th><th>{e(metric or 'error')}</th>"
+                     "<th>max rel. energy error</th></tr>")
+        for name, c in sorted(cases.items(), key=lambda kv: kv[1]["median"]):
+            parts.append(f"<tr><td>{e(c.get('integrator') or c['name'])}</td><td>{_fmt(c.get('h'))}</td>"
+                         f"<td>{e(str(c.get('steps', '-')))}</td><td>{_fmt(c['median'])}</td>"
+                         f"<td>{_fmt(c['median'] / fastest)}</td><td>{_fmt(_error_of(c, metric))}</td>"
+                         f"<td>{_fmt(_error_of(c, 'max_rel_energy_error'))}</td></tr>")
+        parts.append("</table>")
+        slug = "".join(ch if ch.isalnum() else "_" for ch in suite)
+        if metric and _work_precision(suite, cases, metric, out / f"wp_{slug}.png"):
+            parts.append(f'<img src="wp_{slug}.png" alt="{e(suite)} work-precision">')
+        if _trend(suite, runs, metric, out / f"trend_{slug}.png"):
+            parts.append(f'<img src="trend_{slug}.png" alt="{e(suite)} trend">')
+    if converge_files:
+        parts.append("<h2>Convergence studies</h2>")
+        for i, path in enumerate(converge_files):
+            try:
+                study = json.loads(Path(path).read_text())
+            except (OSError, json.JSONDecodeError) as exc:
+                raise ValueError(f"{path}: not a readable `geomint converge --json` file ({exc})") from None
+            if _convergence(study, out / f"converge_{i}.png"):
+                parts.append(f'<img src="converge_{i}.png" alt="convergence {e(str(path))}">')
+    parts.append("</body></html>")
+    page = out / "index.html"
+    page.write_text("\n".join(parts) + "\n")
+    return page
+
+
+__all__ = ["build"]
