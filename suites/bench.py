@@ -78,7 +78,7 @@ def load_run(path) -> dict:
     except (OSError, json.JSONDecodeError) as exc:
         raise ValueError(f"{path}: not a readable benchmark JSON ({exc})") from None
     if not isinstance(data, dict) or not isinstance(data.get("benchmarks"), list):
-        raise ValueError(f"{path}: no 'benchmarks' list: not a pytest-benchmark JSON file")
+        raise ValueError(f"{path}: no 'benchmarks' list: not a pytest-benchmark JSON file")  # noqa: TRY004
     cases = {}
     for bench in data["benchmarks"]:
         extra = bench.get("extra_info") or {}

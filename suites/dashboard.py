@@ -134,13 +134,13 @@ def build(bench_files, out_dir, converge_files=()) -> Path:
     out.mkdir(parents=True, exist_ok=True)
     latest = runs[-1]
     e = html.escape
-    parts = ["<!DOCTYPE html>", '<html lang="en"><head><meta charset="utf-8"><title>geomint benchmarks</title>',
-             "<style>body{font-family:sans-serif;margin:2em;max-width:1200px}table{border-collapse:collapse;"
+    style = ("body{font-family:sans-serif;margin:2em;max-width:1200px}table{border-collapse:collapse;"
              "margin:1em 0}td,th{border:1px solid #ccc;padding:3px 8px;text-align:right}th{background:#eee}"
-             "td:first-child{text-align:left}img{max-width:100%}</style></head><body>",
-             "<h1>geomint benchmarks</h1>",
-             f"<p>Newest run: {e(latest['path'])} ({e(latest['datetime'])}, commit {e(str(latest['commit']))}); "
-             f"{len(runs)} run(s) in all.</p>"]
+             "td:first-child{text-align:left}img{max-width:100%}")
+    newest = (f"<p>Newest run: {e(latest['path'])} ({e(latest['datetime'])}, commit {e(str(latest['commit']))}); "
+              f"{len(runs)} run(s) in all.</p>")
+    parts = ["<!DOCTYPE html>", '<html lang="en"><head><meta charset="utf-8"><title>geomint benchmarks</title>',
+             f"<style>{style}</style></head><body>", "<h1>geomint benchmarks</h1>", newest]
     for suite, cases in sorted(_suites(latest).items()):
         metric = _error_metric(cases)
         fastest = min(c["median"] for c in cases.values())

@@ -107,7 +107,7 @@ def _render(page: Path, tmp_path: Path) -> str:
     shot = tmp_path / "screenshot.png"
     run = subprocess.run([chromium, "--headless", "--no-sandbox", "--disable-gpu", "--enable-logging=stderr",
                           "--v=0", f"--screenshot={shot}", "--window-size=1200,3000", page.as_uri()],
-                         capture_output=True, text=True, timeout=120)
+                         check=False, capture_output=True, text=True, timeout=120)
     assert shot.exists() and shot.stat().st_size > 10_000, run.stderr[-2000:]
     return run.stderr
 
