@@ -55,9 +55,14 @@ def test_order_2s_on_the_regular_pendulum(name, order):
     assert abs(fit.value - order) < 0.35, (fit, errors)
 
 
-@pytest.mark.parametrize("name", ["hp-lie-cayley-2", pytest.param("hp-lie-exp-2", marks=pytest.mark.slow)])
-def test_symplecticity_defect_on_the_pendulum(name):
-    suite = pendulum3d.make_regular()
+@pytest.mark.parametrize(("name", "make"), [("hp-lie-cayley-2", rigid_body.make),
+                                            pytest.param("hp-lie-cayley-2", pendulum3d.make_regular,
+                                                         marks=pytest.mark.slow),
+                                            pytest.param("hp-lie-exp-2", pendulum3d.make_regular,
+                                                         marks=pytest.mark.slow)],
+                         ids=["cayley-free-body", "cayley-pendulum", "exp-pendulum"])
+def test_symplecticity_defect(name, make):
+    suite = make()
     method = integrators.get(name)
     assert integrators.symplecticity_defect(method, suite.problems[0], suite.state0, 0.2) <= 1e-13
 

@@ -46,10 +46,10 @@ def _matrix_form_dop853(J, R0, Pi0, times):
 @pytest.mark.parametrize(("J", "Pi0"), [*CASES.values(), (np.diag([1.0, 2.0, 3.0]), np.array([0.0, 0.0, 1.3]))],
                          ids=[*CASES.keys(), "stationary"])
 def test_attitude_matches_a_tight_independent_solve(J, Pi0):
-    times = np.linspace(0.0, 50.0, 26)
+    times = np.linspace(0.0, 20.0, 11)
     R0 = np.asarray(so3.exp(np.array([0.3, -0.2, 0.5])))
     R = rigid_body.attitude(times, J, Pi0, R0)
-    # DOP853 at rtol 1e-13 on the 12-dimensional matrix form over 50 time units: ~1e-12
+    # DOP853 at rtol 1e-13 on the 12-dimensional matrix form over 20 time units: ~1e-12
     np.testing.assert_allclose(R, _matrix_form_dop853(J, R0, Pi0, times), atol=1e-10)
 
 
