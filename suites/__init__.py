@@ -5,10 +5,10 @@
 and ``n_steps``), and ``CONVERGE_H`` (the span used by ``--vary h``).
 """
 
-from suites import kepler, pendulum3d, rigid_body, solar_system
+from suites import kepler, nonsqueezing, pendulum3d, rigid_body, solar_system
 
 SUITES = {"kepler": kepler, "rigid_body": rigid_body, "pendulum3d": pendulum3d,
           "pendulum3d_regular": pendulum3d.REGULAR, "solar_inner": solar_system.INNER,
-          "solar_outer": solar_system.OUTER}
+          "solar_outer": solar_system.OUTER, "nonsqueezing": nonsqueezing}
 
 __all__ = ["SUITES"]
