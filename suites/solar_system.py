@@ -12,7 +12,8 @@ Point masses with the ephemeris's own GMs, G = 1, units AU and days, p = m v:
   Neptune (``pluto=1`` adds Pluto), h = 1825 days, 10 steps (50 years, DE421's span from J2000); longer
   runs (10^5 years and more) are for the energy behaviour, the DE421 errors being NaN past 2050.
 
-Errors are heliocentric (planet minus the first body, the Sun or the Sun with the inner planets), in km:
+Errors are heliocentric (planet minus the first body, the Sun or the Sun with the inner planets), in km,
+and per step also barycentric (each side about its own barycentre; logged, for the viewer's plots):
 total = integrator vs DE421, integrator error = integrator vs the model truth (the same point-mass model by
 REBOUND's IAS15 at machine precision, shipped), model error = model truth vs DE421 (what the model leaves
 out: the Moon as a body, asteroids, relativity).  All data come from ``reference_data/solar_system_de421.npz``
@@ -114,20 +115,28 @@ def _make(model: str, suite_name: str, h: float, n_steps: int, integrators: tupl
     de421 = np.stack([np.tensordot(data["gm"][idx], data["positions"][:, idx], axes=(0, 1)) / data["gm"][idx].sum()
                       for idx in spec.members], axis=1)
     truth = data[f"truth_{model}"]
-    planets = [_key(g) for g in spec.groups[1:]]
+    bodies = [_key(g) for g in spec.groups]
+    planets = bodies[1:]
 
     def reference(times):
         return _sample(data, de421, times).reshape(len(times), 3 * n), None
 
     def suite_metrics(times, q, p):
-        x = _heliocentric(np.asarray(q).reshape(len(q), n, 3))
+        x_raw = np.asarray(q).reshape(len(q), n, 3)
+        x = _heliocentric(x_raw)
         ref = _heliocentric(_sample(data, de421, times))
         model_truth = _heliocentric(_sample(data, truth, times))
         total = np.linalg.norm(x - ref, axis=2)[:, 1:] * AU_KM
         integrator = np.linalg.norm(x - model_truth, axis=2)[:, 1:] * AU_KM
         model_err = np.linalg.norm(model_truth - ref, axis=2)[:, 1:] * AU_KM
+        # barycentric view: each side about its own barycentre (the model's stays at the origin)
+        x_bary = x_raw - np.tensordot(spec.gm, x_raw, axes=(0, 1))[:, None] / spec.gm.sum()
+        ref_raw = _sample(data, de421, times)
+        ref_bary = ref_raw - np.tensordot(spec.gm, ref_raw, axes=(0, 1))[:, None] / spec.gm.sum()
+        barycentric = np.linalg.norm(x_bary - ref_bary, axis=2) * AU_KM
         per_step = {
             **{f"{planet}_error_km": total[:, i] for i, planet in enumerate(planets)},
+            **{f"{body}_barycentric_error_km": barycentric[:, i] for i, body in enumerate(bodies)},
             **metrics.invariant_errors(spec.hamiltonian.invariants, jnp.asarray(q), jnp.asarray(p),
                                        relative={"energy", "angular_momentum"}),
         }
