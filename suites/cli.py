@@ -6,6 +6,7 @@
                      [--param K=V ...] [--json PATH] [--plot PATH]
     geomint work-precision [--orbits N] [--json PATH]
     geomint peers [--years Y] [--json PATH]
+    geomint liouville [--integrator NAME] [--samples 1e3,1e4,...] [--plot PATH] [--json PATH]
     geomint bench [--quick] [--json PATH]
     geomint dashboard BENCH.json [...] [--converge STUDY.json ...] --out DIR
     geomint export-gab BENCH.json -o OUT.json
@@ -145,6 +146,41 @@ def _body_table(suite, results, bodies) -> Table:
         for b in bodies:
             table.add_row(r.integrator, b, *(_fmt(r.metrics.get(f"final_{b}_{kind}_km")) for kind in _BODY_ERRORS))
     return table
+
+
+def cmd_liouville(args) -> int:
+    from suites import uncertainty
+
+    _check_integrator(args.integrator)
+    sizes = [int(float(m)) for m in args.samples.split(",")]
+    if len(sizes) < 2 or min(sizes) < 10:
+        raise SystemExit(f"geomint: --samples takes two or more sizes >= 10, e.g. 1e3,1e4,1e5; got {args.samples!r}")
+    study = uncertainty.liouville_study(args.integrator, sizes, args.h, args.steps)
+    table = Table(title=f"pendulum, {args.integrator}, h = {args.h}, T = {args.h * args.steps:g}: Monte Carlo "
+                        f"histogram vs the Liouville density (mass {study['mass']:.9f})")
+    for col in ("samples", "L1", "L2"):
+        table.add_column(col, justify="right")
+    for r in study["rows"]:
+        table.add_row(str(r["samples"]), _fmt(r["l1"]), _fmt(r["l2"]))
+    out.print(table)
+    out.print(f"L1 slope in log M: {study['l1_slope']:.3f} (Monte Carlo: -1/2)")
+    if args.plot:
+        from suites.plots import plt
+
+        fig, axes = plt.subplots(1, 2, figsize=(10, 4), sharey=True)
+        for ax, key, title in zip(axes, ("liouville", "histogram"),
+                                  ("Liouville: p_0(R Psi^n R x)", f"histogram of {study['rows'][-1]['samples']} samples")):
+            ax.imshow(study[key].T, origin="lower", extent=study["extent"], aspect="auto", cmap="viridis")
+            ax.set_title(title)
+            ax.set_xlabel("q")
+        axes[0].set_ylabel("p")
+        fig.tight_layout()
+        Path(args.plot).parent.mkdir(parents=True, exist_ok=True)
+        fig.savefig(args.plot, dpi=110)
+        err.print(f"wrote {args.plot}")
+    if args.json:
+        _write_json(args.json, {k: v for k, v in study.items() if k not in ("liouville", "histogram")})
+    return 0
 
 
 def cmd_peers(args) -> int:
@@ -450,6 +486,15 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--accuracy-floor", type=float, default=1e-13,
                    help="metrics below this (round-off) count as equal to it (1e-13)")
     p.set_defaults(func=cmd_gate)
+
+    p = sub.add_parser("liouville", help="pendulum density by Liouville vs Monte Carlo histograms")
+    p.add_argument("--integrator", default="stormer-verlet", help="a symmetric method (default stormer-verlet)")
+    p.add_argument("--samples", default="1e3,1e4,1e5,1e6", help="Monte Carlo sizes (default 1e3,1e4,1e5,1e6)")
+    p.add_argument("--h", type=float, default=0.02)
+    p.add_argument("--steps", type=int, default=200)
+    p.add_argument("--plot", metavar="PATH", help="PNG of the two densities")
+    p.add_argument("--json", metavar="PATH")
+    p.set_defaults(func=cmd_liouville)
 
     p = sub.add_parser("peers", help="outer solar system: geomint's symplectic methods vs REBOUND, one table")
     p.add_argument("--years", type=float, default=1e5, help="span in years (default 1e5)")

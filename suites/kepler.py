@@ -96,6 +96,43 @@ def kepler_orbit(times, e: float) -> tuple[np.ndarray, np.ndarray]:
     return q, p
 
 
+def two_body_orbit(q0, v0, mu, times) -> tuple[np.ndarray, np.ndarray]:
+    """Exact planar bound two-body motion from any states: (q, v) of shape (len(times), n, 2).
+
+    q0, v0 (n, 2) and mu (n,) per sample (GM).  From the state: a = -mu / (2 eps), the eccentricity
+    vector e = ((v^2 - mu/r) q - (q . v) v) / mu (its angle is the pericentre's), the orientation
+    sign s of q x v, and E0 from cos E0 = (1 - r/a) / e, sin E0 = q . v / (e sqrt(mu a)); then
+    M = E0 - e sin E0 + n t, Kepler's equation, and the perifocal state rotated back (Murray &
+    Dermott, Sections 2.4-2.8).  Requires eps < 0 and e > 0.
+    """
+    q0, v0 = np.atleast_2d(np.asarray(q0, float)), np.atleast_2d(np.asarray(v0, float))
+    mu = np.broadcast_to(np.asarray(mu, float), (len(q0),))
+    r0, qv = np.linalg.norm(q0, axis=1), np.sum(q0 * v0, axis=1)
+    eps = 0.5 * np.sum(v0 * v0, axis=1) - mu / r0
+    if np.any(eps >= 0):
+        raise ValueError("two_body_orbit: unbound state (energy >= 0)")
+    a = -mu / (2 * eps)
+    evec = ((np.sum(v0 * v0, axis=1) - mu / r0)[:, None] * q0 - qv[:, None] * v0) / mu[:, None]
+    e = np.linalg.norm(evec, axis=1)
+    if np.any(e <= 1e-12):
+        raise ValueError("two_body_orbit: circular orbit (e = 0): no pericentre direction")
+    x_hat = evec / e[:, None]
+    s = np.sign(q0[:, 0] * v0[:, 1] - q0[:, 1] * v0[:, 0])
+    y_hat = s[:, None] * np.stack([-x_hat[:, 1], x_hat[:, 0]], axis=1)
+    E0 = np.arctan2(qv / (e * np.sqrt(mu * a)), (1 - r0 / a) / e)
+    n = np.sqrt(mu / a**3)
+    t = np.asarray(times, float)[:, None]
+    E = np.stack([eccentric_anomaly(E0[i] - e[i] * np.sin(E0[i]) + n[i] * t[:, 0], e[i]) for i in range(len(e))],
+                 axis=1)
+    b = a * np.sqrt(1 - e * e)
+    rate = a * n / (1 - e * np.cos(E))
+    xp, yp = a * (np.cos(E) - e), b * np.sin(E)
+    vxp, vyp = -np.sin(E) * rate, np.sqrt(1 - e * e) * np.cos(E) * rate
+    q = xp[..., None] * x_hat + yp[..., None] * y_hat
+    v = vxp[..., None] * x_hat + vyp[..., None] * y_hat
+    return q, v
+
+
 def singularity_distance(e: float) -> float:
     """Distance d of the nearest complex-time collision from the real axis."""
     u = np.arccosh(1.0 / e)

@@ -1,0 +1,205 @@
+"""Uncertainty propagation on vector spaces: ensembles advected by the flow, densities by Liouville.
+
+**Ensemble with an uncertain parameter as a state direction** (``uncertainty_kepler``): Kepler with an
+uncertain GM mu and uncertain initial conditions.  mu is appended to the configuration with a conjugate
+momentum p_mu that H does not contain,
+
+    H(x, y, mu; p_x, p_y, p_mu) = (p_x^2 + p_y^2) / 2 - mu / r,
+
+so mu' = dH/dp_mu = 0 and the augmented flow is Hamiltonian (in this form only: a Lagrangian would be
+degenerate in mu', so the Lagrangian-only Galerkin and spectral VIs do not take this suite) (Leok's "augment the base space with the
+parameter directions", seed 000): every symplectic method keeps mu exactly and preserves volume in
+the augmented space, where Liouville's theorem then holds.  The suite's ensemble is one state of
+``samples`` uncoupled copies, so every method of the registry runs on it unchanged; an implicit method
+then solves all copies in one Newton system (cost ~ samples^2 per iteration), so large ensembles go
+through ``advect`` (``jax.vmap`` over samples) instead.  Reference: each sample's exact two-body motion (suites/kepler.two_body_orbit).
+
+**Density by Liouville** (``liouville_density``, ``histogram_density``): for a Hamiltonian flow the
+density is constant along trajectories, p_T(x) = p_0(Phi_T^-1(x)).  For H even in p and a symmetric
+method Psi_h (Verlet, Gauss, Lobatto, the compositions), Psi_h^-1 = R Psi_h R with R(q, p) = (q, -p),
+so integrating R x forward and reflecting gives the exact inverse of the discrete flow, and
+p_0(R Psi^n R x) is exactly the density of the ensemble advected by Psi^n (the map preserves volume).
+A Monte Carlo histogram of forward-advected samples converges to it like M^-1/2 until the bins'
+averaging bias is reached.  Shown on the pendulum H = p^2 / 2 - cos q from a Gaussian.
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from integrators import HamiltonianProblem, LagrangianProblem, solve
+from suites import kepler
+from suites.base import Param, Suite
+
+PARAMS = {
+    "samples": Param(32.0, "ensemble size (copies integrated as one state; implicit methods solve them jointly)"),
+    "sigma_mu": Param(0.01, "standard deviation of GM about 1 (>= 0)"),
+    "sigma_state": Param(0.01, "standard deviation of each initial position and velocity component (>= 0)"),
+    "seed": Param(0.0, "random seed of the ensemble"),
+}
+METRIC_DOCS = {
+    "final_max_position_error": "max over samples of |q_N - q_exact(t_N)| (the worst sample)",
+    "final_mean_position_error": "|ensemble mean of q_N - mean of the exact q(t_N)|",
+    "final_covariance_error": "max entry of |Cov(q_N) - Cov(q_exact(t_N))|",
+    "max_mu_drift": "max_k max over samples |mu_k - mu_0| (0 for every method: mu' = 0 exactly)",
+    "max_rel_energy_error": "max_k max over samples |H_k - H_0| / |H_0| per sample",
+    "newton_iterations_mean": "mean Newton iterations per step (0 for explicit methods)",
+    "newton_iterations_max": "max Newton iterations in one step",
+}
+# explicit methods: an implicit one solves all copies in one Newton system (sprk-gauss-2: 24 s here)
+DEFAULT_INTEGRATORS = ("stormer-verlet", "yoshida-6", "kahan-li-8", "rk4")
+CONVERGE_H = {"t_end": 10.0}
+
+
+def default_h0(order: int, **_params) -> float:
+    return kepler.default_h0(order)
+
+
+def _augmented_kepler(n: int):
+    def energies(q, p):
+        qs, ps = q.reshape(n, 3), p.reshape(n, 3)
+        return 0.5 * jnp.sum(ps[:, :2] ** 2, axis=1) - qs[:, 2] / jnp.linalg.norm(qs[:, :2], axis=1)
+
+    def hamiltonian(q, p):
+        return jnp.sum(energies(q, p))
+
+    return HamiltonianProblem(hamiltonian, dim=3 * n, separable=True, invariants=(("energy", hamiltonian),),
+                              name="uncertainty_kepler"), energies
+
+
+def kepler_ensemble(samples: int, sigma_mu: float, sigma_state: float, seed: int):
+    """(q0, v0, mu) of the ensemble: the e = 0.6 pericentre state and GM = 1, perturbed."""
+    rng = np.random.default_rng(seed)
+    q0, p0 = kepler.initial_state(0.6)
+    q = q0 + sigma_state * rng.standard_normal((samples, 2))
+    v = p0 + sigma_state * rng.standard_normal((samples, 2))
+    mu = 1.0 + sigma_mu * rng.standard_normal(samples)
+    return q, v, mu
+
+
+def make_kepler(samples: float = PARAMS["samples"].default, sigma_mu: float = PARAMS["sigma_mu"].default,
+                sigma_state: float = PARAMS["sigma_state"].default, seed: float = PARAMS["seed"].default,
+                h: float = 0.05, n_steps: int = 400) -> Suite:
+    """Kepler (e = 0.6 about GM = 1) with uncertain GM and initial state, ``samples`` copies in one state."""
+    if int(samples) != samples or samples < 2:
+        raise ValueError(f"`samples` must be an integer >= 2, got {samples!r}.")
+    for name, value in (("sigma_mu", sigma_mu), ("sigma_state", sigma_state)):
+        if not (np.isfinite(value) and value >= 0):
+            raise ValueError(f"`{name}` must be a number >= 0, got {value!r}.")
+    n = int(samples)
+    q, v, mu = kepler_ensemble(n, sigma_mu, sigma_state, int(seed))
+    problem, energies = _augmented_kepler(n)
+    state0 = (np.concatenate([q, mu[:, None]], axis=1).ravel(), np.concatenate([v, np.zeros((n, 1))], axis=1).ravel())
+
+    def reference(times):
+        q_exact, v_exact = kepler.two_body_orbit(q, v, mu, times)
+        k = len(q_exact)
+        return (np.concatenate([q_exact, np.broadcast_to(mu[None, :, None], (k, n, 1))], axis=2).reshape(k, -1),
+                np.concatenate([v_exact, np.full((k, n, 1), np.nan)], axis=2).reshape(k, -1))
+
+    def suite_metrics(times, qs, ps):
+        qs, ps = np.asarray(qs), np.asarray(ps)
+        x = qs.reshape(len(qs), n, 3)
+        q_exact, _ = kepler.two_body_orbit(q, v, mu, times)
+        err = np.linalg.norm(x[:, :, :2] - q_exact, axis=2)
+        E = np.asarray(jax.vmap(energies)(jnp.asarray(qs), jnp.asarray(ps)))
+        mean_err = np.linalg.norm(x[:, :, :2].mean(axis=1) - q_exact.mean(axis=1), axis=1)
+        per_step = {
+            "max_position_error": err.max(axis=1), "mean_position_error": mean_err,
+            "mu_drift": np.max(np.abs(x[:, :, 2] - mu), axis=1),
+            "energy_error": np.max(np.abs(E - E[0]) / np.abs(E[0]), axis=1),
+        }
+        cov = np.cov(x[-1, :, :2].T) - np.cov(q_exact[-1].T)
+        summary = {
+            "final_max_position_error": float(err[-1].max()), "final_mean_position_error": float(mean_err[-1]),
+            "final_covariance_error": float(np.abs(cov).max()), "max_mu_drift": float(per_step["mu_drift"].max()),
+            "max_rel_energy_error": float(per_step["energy_error"].max()),
+        }
+        return per_step, summary
+
+    return Suite(
+        name="uncertainty_kepler",
+        params={"samples": n, "sigma_mu": float(sigma_mu), "sigma_state": float(sigma_state), "seed": int(seed)},
+        problems=(problem,), state0=state0, h=h, n_steps=n_steps, integrators=DEFAULT_INTEGRATORS,
+        reference=reference, reference_provenance="closed form: each sample's two-body motion by Kepler's "
+                                                  "equation (suites/kepler.two_body_orbit)",
+        metrics=suite_metrics, metric_docs=METRIC_DOCS, error_metric="final_max_position_error",
+    )
+
+
+# ---- density by Liouville, on the pendulum ----
+
+def _pendulum_energy(q, p):
+    return 0.5 * jnp.dot(p, p) - jnp.sum(jnp.cos(q))
+
+
+PENDULUM = HamiltonianProblem(_pendulum_energy, dim=1, separable=True, name="pendulum")
+PENDULUM_LAGRANGIAN = LagrangianProblem(lambda q, v: 0.5 * jnp.dot(v, v) + jnp.sum(jnp.cos(q)), dim=1,
+                                        name="pendulum")
+
+
+def gaussian_density(mean, sigma):
+    """p_0(q, p): an isotropic Gaussian in the (q, p) plane."""
+    mean = np.asarray(mean, float)
+
+    def density(q, p):
+        return np.exp(-((q - mean[0]) ** 2 + (p - mean[1]) ** 2) / (2 * sigma**2)) / (2 * np.pi * sigma**2)
+
+    return density
+
+
+def advect(method, q, p, h, n_steps, problem=PENDULUM):
+    """Final states of every sample after n_steps of ``method`` (vmapped), as numpy arrays."""
+    def one(q0, p0):
+        (qs, ps), info = solve(method, problem, (q0[None], p0[None]), h, n_steps)
+        return qs[-1, 0], ps[-1, 0], info.converged.all()
+
+    qf, pf, ok = jax.jit(jax.vmap(one))(jnp.asarray(q, float), jnp.asarray(p, float))
+    if not bool(jnp.all(ok)):
+        raise RuntimeError("a sample's Newton solve did not converge")
+    return np.asarray(qf), np.asarray(pf)
+
+
+def liouville_density(method, density0, q, p, h, n_steps, problem=PENDULUM):
+    """p_T at the points (q, p): p_0 of the discrete flow's inverse, R Psi^n R (module docstring)."""
+    qb, pb = advect(method, q, -np.asarray(p, float), h, n_steps, problem)
+    return density0(qb, -pb)
+
+
+def histogram_density(q, p, edges_q, edges_p):
+    """The normalized 2D histogram of samples (counts / (M * cell area))."""
+    counts, _, _ = np.histogram2d(q, p, bins=(edges_q, edges_p))
+    area = np.diff(edges_q)[:, None] * np.diff(edges_p)[None, :]
+    return counts / (len(q) * area)
+
+
+def liouville_study(name: str = "stormer-verlet", sizes=(10**3, 10**4, 10**5, 10**6), h: float = 0.02,
+                    n_steps: int = 200, seed: int = 0, bins: int = 80) -> dict:
+    """The pendulum from N((1, 0), 0.25^2 I) to T = h n_steps: the Liouville density on the bin centres of
+    a bins x bins grid over [-2.5, 2.5] x [-2, 2], and the L1 / L2 distances of Monte Carlo histograms of
+    M forward-advected samples to it, for each M in ``sizes`` (module docstring)."""
+    import integrators
+
+    method = integrators.get(name)
+    density0 = gaussian_density((1.0, 0.0), 0.25)
+    edges_q, edges_p = np.linspace(-2.5, 2.5, bins + 1), np.linspace(-2.0, 2.0, bins + 1)
+    Q, P = np.meshgrid((edges_q[:-1] + edges_q[1:]) / 2, (edges_p[:-1] + edges_p[1:]) / 2, indexing="ij")
+    area = (edges_q[1] - edges_q[0]) * (edges_p[1] - edges_p[0])
+    L = liouville_density(method, density0, Q.ravel(), P.ravel(), h, n_steps).reshape(Q.shape)
+    rng = np.random.default_rng(seed)
+    rows, last = [], None
+    for M in sizes:
+        qf, pf = advect(method, 1.0 + 0.25 * rng.standard_normal(M), 0.25 * rng.standard_normal(M), h, n_steps)
+        last = histogram_density(qf, pf, edges_q, edges_p)
+        diff = last - L
+        rows.append({"samples": int(M), "l1": float(np.abs(diff).sum() * area),
+                     "l2": float(np.sqrt((diff**2).sum() * area))})
+    slope = float(np.polyfit(np.log10([r["samples"] for r in rows]), np.log10([r["l1"] for r in rows]), 1)[0])
+    return {"integrator": name, "h": h, "steps": n_steps, "mass": float(L.sum() * area), "rows": rows,
+            "l1_slope": slope, "liouville": L, "histogram": last, "extent": [-2.5, 2.5, -2.0, 2.0]}
+
+
+__all__ = ["PARAMS", "advect", "gaussian_density", "histogram_density", "kepler_ensemble", "liouville_density",
+           "liouville_study", "make_kepler"]
