@@ -31,7 +31,7 @@ TRUTH_YEARS = 1e3
 
 # (integrator, h in days): settings where each method is stable and resolves Jupiter (4333-day period)
 GEOMINT = (("stormer-verlet", 50.0), ("yoshida-4", 100.0), ("yoshida-6", 200.0), ("kahan-li-8", 200.0),
-           ("kahan-li-8", 100.0), ("sprk-gauss-4", 400.0))
+           ("kahan-li-8", 100.0), ("sprk-gauss-4", 400.0), ("spectral-cheb-12", 1825.0))
 REBOUND = (("whfast", 200.0), ("whckl", 200.0), ("saba(10,6,4)", 200.0), ("ias15", None))
 
 
@@ -45,6 +45,11 @@ class Row:
     compile_time_s: float
     final_rel_energy_error: float
     position_error_km_1e3yr: float  # max over bodies, against the IAS15 model truth
+
+
+def implicit(name: str) -> bool:
+    """Implicit methods take minutes over 10^5 years here (one Newton solve over the whole state a step)."""
+    return integrators.get(name).implicit
 
 
 def rebound_available() -> bool:
@@ -166,5 +171,5 @@ def rows_json(rows: list[Row]) -> dict:
     return {"schema": "geomint.peers/1", "suite": "solar_outer", "rows": [asdict(r) for r in rows]}
 
 
-__all__ = ["GEOMINT", "REBOUND", "Row", "heyoka_available", "model_truth", "peer_table", "rebound_available",
+__all__ = ["GEOMINT", "REBOUND", "Row", "heyoka_available", "implicit", "model_truth", "peer_table", "rebound_available",
            "rows_json", "run_geomint", "run_heyoka", "run_rebound"]

@@ -22,7 +22,7 @@ def _record(benchmark, row):
 
 
 @pytest.mark.parametrize("years", YEARS, ids=["1e4yr", "1e5yr"])
-@pytest.mark.parametrize(("name", "h"), [pytest.param(n, h, marks=pytest.mark.slow) if n == "sprk-gauss-4"
+@pytest.mark.parametrize(("name", "h"), [pytest.param(n, h, marks=pytest.mark.slow) if peers.implicit(n)
                                          else (n, h) for n, h in peers.GEOMINT], ids=lambda x: str(x))
 def test_geomint(benchmark, name, h, years):
     peers.run_geomint(name, h, 10.0)  # compiles the step, so the timed run is warm
