@@ -15,6 +15,18 @@ def methods_for(suite, exclude=()):
 KEPLER_METHODS = methods_for(kepler.make(), exclude=("rk4-so3",))
 
 
+def one_per_family(names):
+    """The first listed member of each family, and every name outside the families (CI time)."""
+    seen, out = set(), []
+    for name in names:
+        member = integrators.registry.family_of(name)
+        if member is None or member[0].name not in seen:
+            out.append(name)
+            if member is not None:
+                seen.add(member[0].name)
+    return out
+
+
 @pytest.fixture(autouse=True, scope="module")
 def _release_compiled():
     """Free compiled executables after each test module: the whole run compiles hundreds, and

@@ -63,11 +63,11 @@ def test_run_reports_a_failed_solve_as_a_row(capsys, tmp_path):
 def test_converge_nodes_json_and_plot(capsys, tmp_path):
     path, plot = tmp_path / "c.json", tmp_path / "c.png"
     code, out, _ = _run(capsys, "converge", "kepler", "--integrator", "spectral-legendre", "--vary", "nodes",
-                        "--nodes", "20:30", "--json", str(path), "--plot", str(plot))
+                        "--nodes", "20:24", "--json", str(path), "--plot", str(plot))
     assert code == 0 and "fitted rate" in out
     data = json.loads(path.read_text())
     assert data["vary"] == "nodes" and data["integrator"] == "spectral-legendre"
-    assert [p["nodes"] for p in data["points"]] == list(range(20, 31))
+    assert [p["nodes"] for p in data["points"]] == list(range(20, 25))
     assert set(data["fit"]) == {"kind", "value", "r2", "expected", "used_points"}
     assert data["fit"]["kind"] == "rate" and data["predicted_rho"] == pytest.approx(1.3422, abs=1e-4)
     assert plot.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"

@@ -9,7 +9,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import KEPLER_METHODS
+from conftest import KEPLER_METHODS, one_per_family
 from mcap_ros2._dynamic import serialize_dynamic
 
 import integrators
@@ -199,7 +199,8 @@ def test_bad_files_give_a_one_line_error(kind, message, command, tmp_path, logge
     assert str(path) in text and message in text and "\n" not in text
 
 
-@pytest.mark.parametrize("name", KEPLER_METHODS)
+@pytest.mark.parametrize("name", [pytest.param(n, marks=() if n in one_per_family(KEPLER_METHODS) else pytest.mark.slow)
+                                  for n in KEPLER_METHODS])
 def test_replay_is_bit_identical(name, tmp_path):
     suite = kepler.make()
     h = 2.0 if name.startswith("spectral") else 0.1

@@ -37,7 +37,13 @@ CASES = {
 }
 
 
-@pytest.mark.parametrize(("name", "order"), CASES.items(), ids=list(CASES))
+# The default run keeps one case per kind of method (CI time); every case runs with -m slow.
+DEFAULT = {"stormer-verlet", "yoshida-4", "kahan-li-8", "sprk-gauss-2", "sprk-gauss-4", "sprk-lobatto-3",
+           "galerkin-lobatto-2-gauss-3", "galerkin-modal-3-gauss-4", "rk4", "hp-gauss-3", "hp-cheb-4", "hp-cheb-5"}
+
+
+@pytest.mark.parametrize(("name", "order"), [pytest.param(n, o, marks=() if n in DEFAULT else pytest.mark.slow)
+                                             for n, o in CASES.items()], ids=list(CASES))
 def test_fitted_order(name, order):
     assert integrators.get(name).order == order
     study = runner.converge_h(kepler.make, {}, name, kepler.CONVERGE_H["t_end"], kepler.default_h0(order), 6)

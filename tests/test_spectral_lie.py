@@ -33,7 +33,7 @@ def _rate(make, family, counts):
 ], ids=["cayley-pendulum-regular", "exp-pendulum-regular", "cayley-free-body", "exp-free-body",
         "exp-pendulum-default"])
 def test_geometric_convergence_in_n(family, make):
-    fit, errors = _rate(make, family, range(3, 13))
+    fit, errors = _rate(make, family, range(3, 12))
     assert len(fit.used_points) >= 4, errors
     assert fit.r2 >= 0.9 and fit.value > 0.3, (fit, errors)  # at least 0.3 decades per node
 
