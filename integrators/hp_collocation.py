@@ -100,7 +100,7 @@ from jax.tree_util import register_static
 from integrators import nodes, so3
 from integrators.galerkin import euler_lagrange_rk4, galerkin_order
 from integrators.integrate import StepInfo
-from integrators.lie_group import CayleyMap, ExpMap
+from integrators.lie_group import CayleyMap, ExpMap, chart_lagrangian
 from integrators.newton import DEFAULT_MAX_ITER, DEFAULT_TOL, newton_solve
 from integrators.problems import LagrangianProblem, RigidBodyProblem
 
@@ -309,17 +309,6 @@ class HPLieCollocation:
     def order(self) -> int | None:
         return self.chart_scheme.order
 
-    def chart_lagrangian(self, problem, R):
-        """L_k(Theta, Theta') = l(R tau(Theta), T(Theta) Theta') in the chart at R."""
-        tau, J = self.group_map, problem.J
-
-        def lagrangian(x, x_dot):
-            Omega = tau.left_tangent(x) @ x_dot
-            V = 0.0 if problem.potential is None else problem.potential(R @ tau(x))
-            return 0.5 * Omega @ J @ Omega - V
-
-        return lagrangian
-
     def _base_derivative(self, problem, R, V, h):
         """dS_g: the action's derivative in R exp(eta) at eta = 0, node velocities held fixed."""
         if problem.potential is None:  # the reduced case: l depends on Omega only
@@ -339,7 +328,7 @@ class HPLieCollocation:
     def step(self, problem, carry, h):
         (R, Pi), = carry
         tau, rule, zero = self.group_map, self.chart_scheme.rule, jnp.zeros(3)
-        lagrangian = self.chart_lagrangian(problem, R)
+        chart = chart_lagrangian(tau, problem, R)
         b = jnp.asarray(rule.b)
 
         def multiplier(V):  # eq. (1')
@@ -347,10 +336,9 @@ class HPLieCollocation:
             return tau.right_tangent(c).T @ (Pi + self._base_derivative(problem, R, V, h))
 
         def residual(V):  # eq. (2'), divided by h
-            _, dS_dV = _stage_terms(lagrangian, rule, zero, V, h)
+            _, dS_dV = _stage_terms(chart.lagrangian, rule, zero, V, h)
             return dS_dV / h - b[:, None] * multiplier(V)
 
-        chart = LagrangianProblem(lagrangian, dim=3)
         guess = self.chart_scheme._node_velocity_guess(chart, zero, problem.angular_velocity(Pi), h)
         sol = newton_solve(residual, guess, self.tol, self.max_iter)
         c = h * b @ sol.x

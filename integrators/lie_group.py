@@ -52,7 +52,7 @@ from integrators.integrate import ConvergenceError, StepInfo
 from integrators.newton import DEFAULT_MAX_ITER, DEFAULT_TOL, newton_solve
 from integrators.problems import LagrangianProblem, RigidBodyProblem
 
-__all__ = ["LGVI", "CayleyMap", "ExpMap"]
+__all__ = ["LGVI", "CayleyMap", "ExpMap", "SpectralLieVI", "chart_lagrangian"]
 
 
 @register_static
@@ -91,6 +91,19 @@ class CayleyMap:
     def right_tangent(self, f):
         """d/dt tau(f) tau(f)^T = hat(dcay_f f')."""
         return so3.dcay_matrix(f)
+
+
+def chart_lagrangian(group_map, problem, R) -> LagrangianProblem:
+    """L_k(x, x') = l(R tau(x), T(x) x') in the chart x -> R tau(x) at R: the rigid-body Lagrangian
+    l(R, Omega) = Omega^T J Omega / 2 - V(R) with Omega = T(x) x', T the left-trivialized tangent of tau."""
+    J = problem.J
+
+    def lagrangian(x, x_dot):
+        Omega = group_map.left_tangent(x) @ x_dot
+        V = 0.0 if problem.potential is None else problem.potential(R @ group_map(x))
+        return 0.5 * Omega @ J @ Omega - V
+
+    return LagrangianProblem(lagrangian, dim=3)
 
 
 @register_static
@@ -189,7 +202,7 @@ class SpectralLieVI:
         basis = self.galerkin._basis
         c = jnp.concatenate([jnp.zeros((1, 3)), coeffs])
         xi, xi_dot = jnp.asarray(basis.values) @ c, jnp.asarray(basis.slopes) @ c / h
-        lagrangian = self._chart_lagrangian_problem(problem, R).lagrangian
+        lagrangian = chart_lagrangian(self.group_map, problem, R).lagrangian
         return h * jnp.dot(jnp.asarray(basis.weights), jax.vmap(lagrangian)(xi, xi_dot))
 
     def _legendre_transforms(self, problem, R, coeffs, h):
@@ -206,17 +219,6 @@ class SpectralLieVI:
         D2 = jnp.linalg.solve(self.group_map.left_tangent(end).T, dS_end)
         return D1, D2
 
-    def _chart_lagrangian_problem(self, problem, R):
-        """L_k(xi, xi') in the chart xi -> R tau(xi) (see the class docstring), as a LagrangianProblem."""
-        tau, J = self.group_map, problem.J
-
-        def lagrangian(x, x_dot):
-            Omega = tau.left_tangent(x) @ x_dot
-            V = 0.0 if problem.potential is None else problem.potential(R @ tau(x))
-            return 0.5 * Omega @ J @ Omega - V
-
-        return LagrangianProblem(lagrangian, dim=3)
-
     def solve_step(self, problem, R, Pi, h):
         """Chart coefficients c_1..c_n of the step from (R, Pi), the next state, and the Newton result."""
         dS = jax.grad(self.action, argnums=2)
@@ -225,7 +227,7 @@ class SpectralLieVI:
             D1, _ = self._legendre_transforms(problem, R, coeffs, h)
             return jnp.concatenate([(Pi + D1)[None], dS(problem, R, coeffs, h)[:-1]])
 
-        chart = self._chart_lagrangian_problem(problem, R)
+        chart = chart_lagrangian(self.group_map, problem, R)
         guess = self.galerkin._initial_guess(chart, jnp.zeros(3), Pi, h)[1:]
         sol = newton_solve(residual, guess, self.tol, self.max_iter)
         _, D2 = self._legendre_transforms(problem, R, sol.x, h)

@@ -29,7 +29,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from integrators import HamiltonianProblem, LagrangianProblem, solve
+from integrators import HamiltonianProblem, solve
 from suites import kepler
 from suites.base import Param, Suite
 
@@ -136,8 +136,6 @@ def _pendulum_energy(q, p):
 
 
 PENDULUM = HamiltonianProblem(_pendulum_energy, dim=1, separable=True, name="pendulum")
-PENDULUM_LAGRANGIAN = LagrangianProblem(lambda q, v: 0.5 * jnp.dot(v, v) + jnp.sum(jnp.cos(q)), dim=1,
-                                        name="pendulum")
 
 
 def gaussian_density(mean, sigma):

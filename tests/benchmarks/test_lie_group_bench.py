@@ -24,19 +24,24 @@ from suites import pendulum3d, rigid_body
 SUITES = {"rigid_body": (rigid_body.make, 0.1), "pendulum3d_regular": (pendulum3d.make_regular, 0.05)}
 
 
-@pytest.mark.parametrize("suite_name", list(SUITES))
-@pytest.mark.parametrize("name", ["lgvi-exp", "lgvi-cayley", "rk4-so3"])
-def test_per_step_cost(benchmark, name, suite_name):
-    make, h = SUITES[suite_name]
-    suite = make()
-    method, steps = integrators.get(name), 10_000
+def _timed_run(benchmark, suite_name, suite, name, h, steps, rounds):
+    """Compile, time ``rounds`` warm runs, record cost and accuracy; the summary metrics for the checks."""
+    method = integrators.get(name)
     integrate(method, suite.problems[0], suite.state0, h, steps)  # compiles
-    traj = benchmark.pedantic(integrate, args=(method, suite.problems[0], suite.state0, h, steps), rounds=3,
+    traj = benchmark.pedantic(integrate, args=(method, suite.problems[0], suite.state0, h, steps), rounds=rounds,
                               iterations=1)
     _, summary = suite.metrics(traj.times, traj.q, traj.p)
     benchmark.extra_info.update({"suite": suite_name, "integrator": name, "h": h, "steps": steps,
                                  "per_step_us": traj.wall_time_s / steps * 1e6,
                                  "newton_iterations_mean": float(traj.iterations.mean()), **summary})
+    return method, summary
+
+
+@pytest.mark.parametrize("suite_name", list(SUITES))
+@pytest.mark.parametrize("name", ["lgvi-exp", "lgvi-cayley", "rk4-so3"])
+def test_per_step_cost(benchmark, name, suite_name):
+    make, h = SUITES[suite_name]
+    method, summary = _timed_run(benchmark, suite_name, make(), name, h, 10_000, rounds=3)
     if method.on_group:
         assert summary["max_orthogonality_error"] < 1e-13
 
@@ -44,30 +49,16 @@ def test_per_step_cost(benchmark, name, suite_name):
 @pytest.mark.parametrize("nodes", [5, 10, pytest.param(20, marks=pytest.mark.slow)])
 @pytest.mark.parametrize("chart", ["exp", "cayley"])
 def test_spectral_lie_per_step_cost(benchmark, chart, nodes):
-    suite, h, steps = pendulum3d.make_regular(), 0.6, 20
-    method = integrators.get(f"spectral-lie-{chart}-{nodes}")
-    integrate(method, suite.problems[0], suite.state0, h, steps)  # compiles
-    traj = benchmark.pedantic(integrate, args=(method, suite.problems[0], suite.state0, h, steps), rounds=5,
-                              iterations=1)
-    _, summary = suite.metrics(traj.times, traj.q, traj.p)
-    benchmark.extra_info.update({"suite": "pendulum3d_regular", "integrator": f"spectral-lie-{chart}-{nodes}", "h": h,
-                                 "steps": steps, "per_step_us": traj.wall_time_s / steps * 1e6,
-                                 "newton_iterations_mean": float(traj.iterations.mean()), **summary})
+    _, summary = _timed_run(benchmark, "pendulum3d_regular", pendulum3d.make_regular(),
+                            f"spectral-lie-{chart}-{nodes}", 0.6, 20, rounds=5)
     assert summary["max_orthogonality_error"] < 1e-13
 
 
 @pytest.mark.parametrize("stages", [2, pytest.param(4, marks=pytest.mark.slow)])
 @pytest.mark.parametrize("chart", ["exp", "cayley"])
 def test_hp_lie_per_step_cost(benchmark, chart, stages):
-    suite, h, steps = rigid_body.make(), 0.1, 1000
-    method = integrators.get(f"hp-lie-{chart}-{stages}")
-    integrate(method, suite.problems[0], suite.state0, h, steps)  # compiles
-    traj = benchmark.pedantic(integrate, args=(method, suite.problems[0], suite.state0, h, steps), rounds=3,
-                              iterations=1)
-    _, summary = suite.metrics(traj.times, traj.q, traj.p)
-    benchmark.extra_info.update({"suite": "rigid_body", "integrator": f"hp-lie-{chart}-{stages}", "h": h,
-                                 "steps": steps, "per_step_us": traj.wall_time_s / steps * 1e6,
-                                 "newton_iterations_mean": float(traj.iterations.mean()), **summary})
+    _, summary = _timed_run(benchmark, "rigid_body", rigid_body.make(), f"hp-lie-{chart}-{stages}", 0.1, 1000,
+                            rounds=3)
     assert summary["max_orthogonality_error"] < 1e-13 and summary["max_rel_casimir_error"] < 1e-13
 
 
