@@ -8,23 +8,32 @@ import jax
 
 jax.config.update("jax_enable_x64", True)
 
-from integrators.integrate import (
+from integrators.base import (
+    Carry,
     ConvergenceError,
+    ExternalIntegrator,
+    ImplicitIntegrator,
+    Integrator,
     StepInfo,
     Trajectory,
-    integrate,
-    solve,
-    symplecticity_defect,
 )
+from integrators.integrate import EnsembleInfo, integrate, solve, solve_ensemble, symplecticity_defect
+from integrators.newton import NewtonSettings
 from integrators.problems import HamiltonianProblem, LagrangianProblem, RigidBodyProblem
 from integrators.registry import FAMILIES, REGISTRY, describe, get
 
 __all__ = [
     "FAMILIES",
     "REGISTRY",
+    "Carry",
     "ConvergenceError",
+    "EnsembleInfo",
+    "ExternalIntegrator",
     "HamiltonianProblem",
+    "ImplicitIntegrator",
+    "Integrator",
     "LagrangianProblem",
+    "NewtonSettings",
     "RigidBodyProblem",
     "StepInfo",
     "Trajectory",
@@ -32,5 +41,6 @@ __all__ = [
     "get",
     "integrate",
     "solve",
+    "solve_ensemble",
     "symplecticity_defect",
 ]

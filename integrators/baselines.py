@@ -21,18 +21,16 @@ from typing import ClassVar
 import jax
 import jax.numpy as jnp
 import numpy as np
-from jax.tree_util import register_static
 from scipy.integrate import solve_ivp
 
-from integrators.integrate import StepInfo, Trajectory
+from integrators.base import Carry, ExternalIntegrator, Integrator, StepInfo, Trajectory
 from integrators.problems import HamiltonianProblem, RigidBodyProblem
 
 __all__ = ["DOP853", "RK4"]
 
 
-@register_static
 @dataclass(frozen=True)
-class RK4:
+class RK4(Integrator):
     """Classical Runge-Kutta of order 4 on the problem's vector field; explicit, not symplectic.
 
     On a RigidBodyProblem it integrates (R, Pi) as a matrix ODE without
@@ -40,16 +38,10 @@ class RK4:
     """
 
     order: ClassVar[int] = 4
-    symplectic: ClassVar[bool] = False
-    implicit: ClassVar[bool] = False
-    on_group: ClassVar[bool] = False
     problem_types: ClassVar[tuple] = (HamiltonianProblem, RigidBodyProblem)
 
-    def init(self, problem, state0, h):
-        return (tuple(jnp.asarray(x) for x in state0),)
-
     def step(self, problem, carry, h):
-        (q, p), = carry
+        q, p = carry.state
         f = problem.vector_field
         k1 = f(q, p)
         k2 = f(q + h / 2 * k1[0], p + h / 2 * k1[1])
@@ -57,20 +49,17 @@ class RK4:
         k4 = f(q + h * k3[0], p + h * k3[1])
         q = q + h / 6 * (k1[0] + 2 * k2[0] + 2 * k3[0] + k4[0])
         p = p + h / 6 * (k1[1] + 2 * k2[1] + 2 * k3[1] + k4[1])
-        return ((q, p),), StepInfo.explicit()
+        return Carry((q, p)), StepInfo.explicit()
 
 
 @dataclass(frozen=True)
-class DOP853:
+class DOP853(ExternalIntegrator):
     """scipy's adaptive DOP853 at tolerances ``rtol``, ``atol``; output at t_k = k h."""
 
     rtol: float = 1e-10
     atol: float = 1e-12
 
     order: ClassVar[int] = 8
-    symplectic: ClassVar[bool] = False
-    implicit: ClassVar[bool] = False
-    on_group: ClassVar[bool] = False
     problem_types: ClassVar[tuple] = (HamiltonianProblem,)
 
     def __post_init__(self):

@@ -52,11 +52,10 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 from jax import lax
-from jax.tree_util import register_static
 
 from integrators import nodes
-from integrators.integrate import ConvergenceError, StepInfo
-from integrators.newton import DEFAULT_MAX_ITER, DEFAULT_TOL, newton_solve
+from integrators.base import Carry, ConvergenceError, ImplicitIntegrator, StepInfo
+from integrators.newton import newton_solve
 from integrators.problems import LagrangianProblem
 
 __all__ = ["CONTROLS", "QUADRATURES", "GalerkinVI", "euler_lagrange_rk4", "galerkin_order"]
@@ -127,22 +126,17 @@ def euler_lagrange_rk4(problem, q, v, times, substeps: int):
     return samples[:, 0], samples[:, 1]
 
 
-@register_static
 @dataclass(frozen=True)
-class GalerkinVI:
+class GalerkinVI(ImplicitIntegrator):
     """Galerkin VI of polynomial degree ``degree`` with a ``quad_points``-point rule."""
 
     degree: int
     control: str = "lobatto"
     quadrature: str = "gauss"
     quad_points: int | None = None  # default degree + 1
-    tol: float = DEFAULT_TOL
-    max_iter: int = DEFAULT_MAX_ITER
     guess_substeps: int = 8
 
     symplectic: ClassVar[bool] = True
-    implicit: ClassVar[bool] = True
-    on_group: ClassVar[bool] = False
     problem_types: ClassVar[tuple] = (LagrangianProblem,)
 
     def __post_init__(self):
@@ -216,17 +210,14 @@ class GalerkinVI:
             return jnp.concatenate([(g[0] + p)[None], g[1:-1]])
 
         guess = self._initial_guess(problem, q, p, h)[1:]
-        sol = newton_solve(residual, guess, self.tol, self.max_iter)
+        sol = newton_solve(residual, guess, self.newton)
         coeffs = jnp.concatenate([q[None], sol.x])
         return coeffs, dS(problem, coeffs, h)[-1], sol
 
-    def init(self, problem, state0, h):
-        return (tuple(jnp.asarray(x) for x in state0),)
-
     def step(self, problem, carry, h):
-        (q, p), = carry
+        q, p = carry.state
         coeffs, p_next, sol = self.solve_step(problem, q, p, h)
-        return ((coeffs[-1], p_next),), StepInfo(sol.iterations, sol.residual, sol.converged)
+        return Carry((coeffs[-1], p_next)), StepInfo(sol.iterations, sol.residual, sol.converged)
 
     def curve(self, problem, state, h, tau) -> np.ndarray:
         """The Galerkin curve q(t_k + tau h) of the step from ``state = (q_k, p_k)``, at tau in [0, 1]."""
@@ -252,7 +243,7 @@ class GalerkinVI:
         coeffs, _, sol = solve(problem, q[steps], p[steps], h)
         if not bool(np.all(sol.converged)):
             bad = int(np.argmin(np.asarray(sol.converged)))
-            raise ConvergenceError(int(steps[bad]) + 1, (steps[bad] + 1) * h, float(sol.residual[bad]),
-                                   int(sol.iterations[bad]))
+            raise ConvergenceError(step=int(steps[bad]) + 1, time=(steps[bad] + 1) * h,
+                                   residual=float(sol.residual[bad]), iterations=int(sol.iterations[bad]))
         values = self.basis_at(tau)[0]
         return np.einsum("ij,ijd->id", values, np.asarray(coeffs)[which])

@@ -95,13 +95,12 @@ from typing import ClassVar, NamedTuple
 import jax
 import jax.numpy as jnp
 import numpy as np
-from jax.tree_util import register_static
 
 from integrators import nodes, so3
+from integrators.base import Carry, ImplicitIntegrator, StepInfo
 from integrators.galerkin import euler_lagrange_rk4, galerkin_order
-from integrators.integrate import StepInfo
 from integrators.lie_group import CayleyMap, ExpMap, chart_lagrangian
-from integrators.newton import DEFAULT_MAX_ITER, DEFAULT_TOL, newton_solve
+from integrators.newton import newton_solve
 from integrators.problems import LagrangianProblem, RigidBodyProblem
 
 __all__ = ["NODES", "HPCollocation", "HPLieCollocation", "HPPositive"]
@@ -111,9 +110,9 @@ GUESS_SUBSTEPS = 8
 
 
 class _Rule(NamedTuple):
-    nodes: np.ndarray  # c_i on [0, 1]
-    points: np.ndarray  # d_j on [0, 1]
-    weights: np.ndarray  # w_j (sum 1)
+    c: np.ndarray  # the nodes c_i on [0, 1]
+    d: np.ndarray  # the quadrature points d_j on [0, 1]
+    w: np.ndarray  # the quadrature weights w_j (sum 1)
     B: np.ndarray  # (m, s): l_i(d_j)
     A: np.ndarray  # (m, s): int_0^{d_j} l_i
     b: np.ndarray  # (s,): int_0^1 l_i
@@ -146,7 +145,7 @@ def _velocity_rule(node_family: str, s: int, quad_family: str, m: int) -> _Rule:
 
 def _stage_terms(lagrangian, rule: _Rule, q0, V, h):
     """(dS/dq0, dS/dV) of S = h sum_j w_j L(q0 + h A V, B V), assembled from the stage forces and momenta."""
-    A, B, w = (jnp.asarray(x) for x in (rule.A, rule.B, rule.weights))
+    A, B, w = (jnp.asarray(x) for x in (rule.A, rule.B, rule.w))
     Q, Vq = q0 + h * A @ V, B @ V
     F = jax.vmap(jax.grad(lagrangian, argnums=0))(Q, Vq)
     P = jax.vmap(jax.grad(lagrangian, argnums=1))(Q, Vq)
@@ -154,30 +153,25 @@ def _stage_terms(lagrangian, rule: _Rule, q0, V, h):
     return h * wF.sum(axis=0), h * (h * A.T @ wF + B.T @ wP)
 
 
-@register_static
 @dataclass(frozen=True)
-class HPCollocation:
+class HPCollocation(ImplicitIntegrator):
     """Reverse-order HP spectral collocation: velocity through s nodes, an m-point rule (module docstring)."""
 
     stages: int
-    nodes: str = "gauss"
+    node_family: str = "gauss"
     quadrature: str | None = None  # default: the nodes' family
     quad_points: int | None = None  # default: s
-    tol: float = DEFAULT_TOL
-    max_iter: int = DEFAULT_MAX_ITER
 
     symplectic: ClassVar[bool] = True
-    implicit: ClassVar[bool] = True
-    on_group: ClassVar[bool] = False
     problem_types: ClassVar[tuple] = (LagrangianProblem,)
 
     def __post_init__(self):
-        _check(self.stages, 1 if self.nodes == "gauss" else 2, self.nodes, "stages")
+        _check(self.stages, 1 if self.node_family == "gauss" else 2, self.node_family, "stages")
         _check(self.m, 1 if self.rule_family == "gauss" else 2, self.rule_family, "quad_points")
 
     @property
     def rule_family(self) -> str:
-        return self.nodes if self.quadrature is None else self.quadrature
+        return self.node_family if self.quadrature is None else self.quadrature
 
     @property
     def m(self) -> int:
@@ -190,17 +184,14 @@ class HPCollocation:
 
     @cached_property
     def rule(self) -> _Rule:
-        return _velocity_rule(self.nodes, self.stages, self.rule_family, self.m)
+        return _velocity_rule(self.node_family, self.stages, self.rule_family, self.m)
 
     def _node_velocity_guess(self, problem, q, v, h):
         """RK4 of the Euler-Lagrange (or chart) equations to each node: the Newton start."""
-        return euler_lagrange_rk4(problem, q, v, h * jnp.asarray(self.rule.nodes), GUESS_SUBSTEPS)[1]
-
-    def init(self, problem, state0, h):
-        return (tuple(jnp.asarray(x) for x in state0),)
+        return euler_lagrange_rk4(problem, q, v, h * jnp.asarray(self.rule.c), GUESS_SUBSTEPS)[1]
 
     def step(self, problem, carry, h):
-        (q, p), = carry
+        q, p = carry.state
         b = jnp.asarray(self.rule.b)
 
         def residual(V):  # eq. (2) with (1) substituted, divided by h
@@ -208,34 +199,29 @@ class HPCollocation:
             return dS_dV / h - b[:, None] * (p + dS_dq0)
 
         guess = self._node_velocity_guess(problem, q, problem.velocity(q, p), h)
-        sol = newton_solve(residual, guess, self.tol, self.max_iter)
+        sol = newton_solve(residual, guess, self.newton)
         dS_dq0, _ = _stage_terms(problem.lagrangian, self.rule, q, sol.x, h)
         state = (q + h * b @ sol.x, p + dS_dq0)  # eqs. (3), (1)
-        return (state,), StepInfo(sol.iterations, sol.residual, sol.converged)
+        return Carry(state), StepInfo(sol.iterations, sol.residual, sol.converged)
 
 
-@register_static
 @dataclass(frozen=True)
-class HPPositive:
+class HPPositive(ImplicitIntegrator):
     """Positive-order HP spectral collocation: position through s + 1 end-including nodes (eq. (A-7))."""
 
     stages: int  # s: the polynomial degree; s + 1 control points
-    nodes: str = "cheb"
+    node_family: str = "cheb"
     quadrature: str = "gauss"
     quad_points: int | None = None  # default: s + 1
-    tol: float = DEFAULT_TOL
-    max_iter: int = DEFAULT_MAX_ITER
 
     symplectic: ClassVar[bool] = True
-    implicit: ClassVar[bool] = True
-    on_group: ClassVar[bool] = False
     problem_types: ClassVar[tuple] = (LagrangianProblem,)
 
     def __post_init__(self):
-        if self.nodes == "gauss":
+        if self.node_family == "gauss":
             raise ValueError("positive-order control points must include both step ends: nodes 'lobatto' or "
                              "'cheb', not 'gauss'.")
-        _check(self.stages, 1, self.nodes, "stages")
+        _check(self.stages, 1, self.node_family, "stages")
         _check(self.m, 1 if self.quadrature == "gauss" else 2, self.quadrature, "quad_points")
 
     @property
@@ -249,7 +235,7 @@ class HPPositive:
     @cached_property
     def _matrices(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Control nodes, weights w_i, l_j(d_i) and l_j'(d_i) (sigma-derivative), shape (m, s + 1)."""
-        c, _ = _unit_rule(self.nodes, self.stages + 1)
+        c, _ = _unit_rule(self.node_family, self.stages + 1)
         d, w = _unit_rule(self.quadrature, self.m)
         E = nodes.interpolation_matrix(c, d)
         return c, w, E, E @ nodes.differentiation_matrix(c)
@@ -262,11 +248,8 @@ class HPPositive:
         P = jax.vmap(jax.grad(problem.lagrangian, argnums=1))(Q, V)
         return h * (E.T @ (w[:, None] * F)) + D.T @ (w[:, None] * P)
 
-    def init(self, problem, state0, h):
-        return (tuple(jnp.asarray(x) for x in state0),)
-
     def step(self, problem, carry, h):
-        (q, p), = carry
+        q, p = carry.state
 
         def residual(rest):  # p_k = -E_0, E_j = 0 for the interior control points
             E = self._variations(problem, jnp.concatenate([q[None], rest]), h)
@@ -274,33 +257,29 @@ class HPPositive:
 
         c = self._matrices[0]
         guess, _ = euler_lagrange_rk4(problem, q, problem.velocity(q, p), h * jnp.asarray(c), GUESS_SUBSTEPS)
-        sol = newton_solve(residual, guess[1:], self.tol, self.max_iter)
+        sol = newton_solve(residual, guess[1:], self.newton)
         E = self._variations(problem, jnp.concatenate([q[None], sol.x]), h)
-        return ((sol.x[-1], E[-1]),), StepInfo(sol.iterations, sol.residual, sol.converged)
+        return Carry((sol.x[-1], E[-1])), StepInfo(sol.iterations, sol.residual, sol.converged)
 
 
-@register_static
 @dataclass(frozen=True)
-class HPLieCollocation:
+class HPLieCollocation(ImplicitIntegrator):
     """Reverse-order HP spectral collocation on SO(3) in the chart of ``group_map`` (module docstring)."""
 
     group_map: ExpMap | CayleyMap
     stages: int
-    nodes: str = "gauss"
+    node_family: str = "gauss"
     quadrature: str | None = None
     quad_points: int | None = None
-    tol: float = DEFAULT_TOL
-    max_iter: int = DEFAULT_MAX_ITER
 
     symplectic: ClassVar[bool] = True
-    implicit: ClassVar[bool] = True
     on_group: ClassVar[bool] = True
     problem_types: ClassVar[tuple] = (RigidBodyProblem,)
 
     @cached_property
     def chart_scheme(self) -> HPCollocation:
         """The vector-space scheme applied to the chart coordinate (its rule, order and initial guess)."""
-        return HPCollocation(self.stages, self.nodes, self.quadrature, self.quad_points, self.tol, self.max_iter)
+        return HPCollocation(self.stages, self.node_family, self.quadrature, self.quad_points, newton=self.newton)
 
     def __post_init__(self):
         self.chart_scheme  # noqa: B018 -- validates stages, nodes and rule now
@@ -314,7 +293,7 @@ class HPLieCollocation:
         if problem.potential is None:  # the reduced case: l depends on Omega only
             return jnp.zeros(3)
         rule = self.chart_scheme.rule
-        w, A = jnp.asarray(rule.weights), jnp.asarray(rule.A)
+        w, A = jnp.asarray(rule.w), jnp.asarray(rule.A)
 
         def potential_part(eta):
             return -h * jnp.dot(w, jax.vmap(lambda x: problem.potential(R @ so3.exp(eta) @ self.group_map(x)))(
@@ -322,11 +301,8 @@ class HPLieCollocation:
 
         return jax.grad(potential_part)(jnp.zeros(3))
 
-    def init(self, problem, state0, h):
-        return (tuple(jnp.asarray(x) for x in state0),)
-
     def step(self, problem, carry, h):
-        (R, Pi), = carry
+        R, Pi = carry.state
         tau, rule, zero = self.group_map, self.chart_scheme.rule, jnp.zeros(3)
         chart = chart_lagrangian(tau, problem, R)
         b = jnp.asarray(rule.b)
@@ -340,7 +316,7 @@ class HPLieCollocation:
             return dS_dV / h - b[:, None] * multiplier(V)
 
         guess = self.chart_scheme._node_velocity_guess(chart, zero, problem.angular_velocity(Pi), h)
-        sol = newton_solve(residual, guess, self.tol, self.max_iter)
+        sol = newton_solve(residual, guess, self.newton)
         c = h * b @ sol.x
         state = (R @ tau(c), jnp.linalg.solve(tau.left_tangent(c).T, multiplier(sol.x)))  # eq. (3')
-        return (state,), StepInfo(sol.iterations, sol.residual, sol.converged)
+        return Carry(state), StepInfo(sol.iterations, sol.residual, sol.converged)

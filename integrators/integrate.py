@@ -1,18 +1,12 @@
-"""integrate(method, problem, state0, h, n_steps): one ``lax.scan`` under ``jit``.
+"""Running integrators: :func:`solve` and :func:`solve_ensemble` (pure), :func:`integrate` (checked, timed).
 
-A method is a frozen dataclass of settings with traits ``order``,
-``symplectic``, ``implicit``, ``on_group``, ``problem_types`` and
-
-    init(problem, state0, h) -> carry          carry[0] is the state (q, p)
-    step(problem, carry, h)  -> (carry, StepInfo)
-
-:func:`solve` is the pure scan (jit- and vmap-able: ``jax.vmap`` over
-``state0`` or over parameters closed into the problem is how ensembles run).
-:func:`integrate` adds what a user needs around it: input checks before any
-tracing, compile time measured apart from run time, one compilation per
-(method, problem, n_steps, shapes), and :class:`ConvergenceError` naming the
-first step whose nonlinear solve failed.  Methods that are not JAX code
-(scipy's DOP853) provide ``run(problem, state0, h, n_steps)`` instead.
+The contract every method meets is in integrators/base.py.  :func:`solve` is the pure scan (jit- and
+vmap-able); :func:`solve_ensemble` advances many initial states at once to their final states (one
+``jax.vmap`` over the leading axis, keeping no intermediate states).  :func:`integrate` adds what a
+user needs around the scan: input checks before any tracing, compile time measured apart from run
+time, one compilation per (method, problem, n_steps, shapes), and :class:`ConvergenceError` naming the
+first step whose nonlinear solve failed.  Methods that are not JAX code (scipy's DOP853) run through
+their ``run``.
 """
 
 from __future__ import annotations
@@ -20,7 +14,6 @@ from __future__ import annotations
 import math
 import time
 from collections import OrderedDict
-from dataclasses import dataclass
 from typing import NamedTuple
 
 import jax
@@ -29,56 +22,19 @@ import numpy as np
 from jax import lax
 
 from integrators import so3
+from integrators.base import ConvergenceError, ExternalIntegrator, Integrator, StepInfo, Trajectory
 from integrators.problems import RigidBodyProblem
 
 __all__ = [
-    "ConvergenceError",
-    "StepInfo",
-    "Trajectory",
+    "EnsembleInfo",
     "clear_compiled",
     "compile_count",
     "integrate",
     "solve",
+    "solve_ensemble",
     "symplecticity_defect",
     "validate",
 ]
-
-
-class StepInfo(NamedTuple):
-    """Cost and outcome of one step's nonlinear solve (zeros for explicit methods)."""
-
-    iterations: jax.Array
-    residual: jax.Array
-    converged: jax.Array
-
-    @staticmethod
-    def explicit() -> StepInfo:
-        return StepInfo(jnp.int32(0), jnp.float64(0.0), jnp.bool_(True))
-
-
-@dataclass(frozen=True)
-class Trajectory:
-    """States at t_k = k h, k = 0..n_steps, and per-step solver info."""
-
-    times: np.ndarray  # (n_steps + 1,)
-    q: np.ndarray  # (n_steps + 1, dim)
-    p: np.ndarray  # (n_steps + 1, dim)
-    iterations: np.ndarray  # (n_steps,)
-    residuals: np.ndarray  # (n_steps,)
-    wall_time_s: float  # run time, compilation excluded
-    compile_time_s: float  # 0.0 when the compiled scan came from the cache
-
-
-class ConvergenceError(RuntimeError):
-    """A step's nonlinear solve did not converge; names the first such step."""
-
-    def __init__(self, step: int, time: float, residual: float, iterations: int):
-        self.step, self.time, self.residual, self.iterations = step, time, residual, iterations
-        super().__init__(
-            f"Newton did not converge at step {step} (t = {time:.6g}): residual {residual:.3e} "
-            f"after {iterations} iterations. Try a smaller `h`, a better-conditioned method, "
-            f"or a larger `max_iter`."
-        )
 
 
 def _advance(method, problem, carry, h, length: int):
@@ -86,7 +42,7 @@ def _advance(method, problem, carry, h, length: int):
 
     def body(carry, _):
         carry, info = method.step(problem, carry, h)
-        return carry, (carry[0], info)
+        return carry, (carry.state, info)
 
     return lax.scan(body, carry, None, length=length)
 
@@ -95,26 +51,65 @@ def solve(method, problem, state0, h, n_steps: int):
     """Pure scan: returns ((q, p) stacked with the initial state first, StepInfo per step)."""
     carry0 = method.init(problem, state0, h)
     _, (states, infos) = _advance(method, problem, carry0, h, n_steps)
-    q0, p0 = carry0[0]
+    q0, p0 = carry0.state
     q = jnp.concatenate([q0[None], states[0]])
     p = jnp.concatenate([p0[None], states[1]])
     return (q, p), infos
+
+
+class EnsembleInfo(NamedTuple):
+    """Per member of an ensemble: every step converged, the largest residual and iteration count."""
+
+    converged: jax.Array  # (n,) bool
+    residual: jax.Array  # (n,)
+    iterations: jax.Array  # (n,) int32
+
+    def check(self, what: str = "the ensemble") -> None:
+        """Raise :class:`ConvergenceError` naming the first member whose solve failed (call outside ``jit``)."""
+        converged = np.asarray(self.converged)
+        if not converged.all():
+            k = int(np.argmin(converged))
+            raise ConvergenceError(f"a Newton solve did not converge while advancing {what}: member {k} (of "
+                                   f"{len(converged)}, {int((~converged).sum())} failed), residual "
+                                   f"{float(self.residual[k]):.3e} after {int(self.iterations[k])} iterations",
+                                   residual=float(self.residual[k]), iterations=int(self.iterations[k]), sample=k)
+
+
+def solve_ensemble(method, problem, states, h, n_steps: int):
+    """Every member of ``states = (q0s, p0s)`` (leading axis: members) advanced ``n_steps`` steps.
+
+    Pure (jit- and vmap-able); returns ``((q, p) at the end, EnsembleInfo)``.  Only the final states are
+    kept, so memory does not grow with ``n_steps``.
+    """
+    def one(q0, p0):
+        def body(carry, _):
+            carry, ok, residual, iterations = carry
+            carry, info = method.step(problem, carry, h)
+            return (carry, ok & info.converged, jnp.maximum(residual, info.residual),
+                    jnp.maximum(iterations, info.iterations)), None
+
+        init = (method.init(problem, (q0, p0), h), jnp.bool_(True), jnp.float64(0.0), jnp.int32(0))
+        (carry, ok, residual, iterations), _ = lax.scan(body, init, None, length=n_steps)
+        return carry.state, EnsembleInfo(ok, residual, iterations)
+
+    return jax.vmap(one)(*states)
 
 
 def validate(method, problem, state0, h, n_steps):
     """Check the arguments of :func:`integrate`; return (q0, p0, h, n_steps) as float64 arrays/ints.
 
     The state's shape and validity are the problem's to check (``problem.check_state``)."""
-    if not (hasattr(method, "step") and hasattr(method, "init")) and not hasattr(method, "run"):
-        raise TypeError(f"`method` must be an integrator (with init/step or run), got {type(method).__name__}.")
-    types = getattr(method, "problem_types", ())
+    if not isinstance(method, (Integrator, ExternalIntegrator)):
+        raise TypeError(f"`method` must be an integrator (integrators.base.Integrator or ExternalIntegrator), "
+                        f"got {type(method).__name__}.")
+    types = method.problem_types
     if not isinstance(problem, types):
         accepted = ", ".join(t.__name__ for t in types) or "none"
         raise TypeError(
             f"`problem` of type {type(problem).__name__} cannot be integrated by "
             f"{type(method).__name__}, which takes: {accepted}."
         )
-    if getattr(method, "requires_separable", False) and not problem.separable:
+    if method.requires_separable and not problem.separable:
         raise TypeError(
             f"`problem` must be separable (H = T(p) + V(q)) for {type(method).__name__}; "
             "construct it with separable=True or use an implicit method."
@@ -188,7 +183,7 @@ def integrate(method, problem, state0, h, n_steps, *, segment_steps: int | None 
                                       or segment_steps < 1):
         raise ValueError(f"`segment_steps` must be a positive integer, got {segment_steps!r}.")
     times = h * np.arange(n_steps + 1)
-    if hasattr(method, "run"):
+    if isinstance(method, ExternalIntegrator):
         traj = method.run(problem, (q0, p0), h, n_steps)
         if on_segment:
             on_segment(0, traj.times, traj.q, traj.p)
@@ -217,7 +212,8 @@ def integrate(method, problem, state0, h, n_steps, *, segment_steps: int | None 
             if on_segment and k:
                 on_segment(done + 1, times[done + 1:done + 1 + k], q[:k], p[:k])
             step = done + k + 1
-            raise ConvergenceError(step, times[step], float(info.residual[k]), int(info.iterations[k]))
+            raise ConvergenceError(step=step, time=times[step], residual=float(info.residual[k]),
+                                   iterations=int(info.iterations[k]))
         if on_segment:
             on_segment(done + 1, times[done + 1:done + 1 + length], q, p)
         qs.append(q)
@@ -240,13 +236,13 @@ def symplecticity_defect(method, problem, state, h) -> float:
     right-trivialized dexp of integrators.so3, and Pi = dL/dOmega).
     """
     q0, p0, h, _ = validate(method, problem, state, h, 1)
-    if not hasattr(method, "step"):
+    if not isinstance(method, Integrator):
         raise TypeError(f"`method` {type(method).__name__} is not JAX code; its step map has no Jacobian.")
 
     def one_step(q, p):
         carry = method.init(problem, (q, p), h)
         carry, info = method.step(problem, carry, h)
-        return carry[0], info
+        return carry.state, info
 
     if isinstance(problem, RigidBodyProblem):
         R_ref = jnp.asarray(q0)
@@ -275,7 +271,7 @@ def symplecticity_defect(method, problem, state, h) -> float:
 
     M, info = jax.jacfwd(step_map, has_aux=True)(z0)
     if not bool(info.converged):  # a Jacobian of an unconverged solve measures nothing
-        raise ConvergenceError(1, h, float(info.residual), int(info.iterations))
+        raise ConvergenceError(step=1, time=h, residual=float(info.residual), iterations=int(info.iterations))
     M = np.asarray(M)
     J = np.block([[np.zeros((d, d)), np.eye(d)], [-np.eye(d), np.zeros((d, d))]])
     return float(np.max(np.abs(M.T @ J @ M - J)))

@@ -47,9 +47,9 @@ import numpy as np
 from jax.tree_util import register_static
 
 from integrators import so3
+from integrators.base import Carry, ConvergenceError, ImplicitIntegrator, StepInfo
 from integrators.galerkin import GalerkinVI
-from integrators.integrate import ConvergenceError, StepInfo
-from integrators.newton import DEFAULT_MAX_ITER, DEFAULT_TOL, newton_solve
+from integrators.newton import newton_solve
 from integrators.problems import LagrangianProblem, RigidBodyProblem
 
 __all__ = ["LGVI", "CayleyMap", "ExpMap", "SpectralLieVI", "chart_lagrangian"]
@@ -106,26 +106,19 @@ def chart_lagrangian(group_map, problem, R) -> LagrangianProblem:
     return LagrangianProblem(lagrangian, dim=3)
 
 
-@register_static
 @dataclass(frozen=True)
-class LGVI:
+class LGVI(ImplicitIntegrator):
     """Lie group variational integrator of Lee, Leok & McClamroch; order 2."""
 
     group_map: ExpMap | CayleyMap = ExpMap()
-    tol: float = DEFAULT_TOL
-    max_iter: int = DEFAULT_MAX_ITER
 
     order: ClassVar[int] = 2
     symplectic: ClassVar[bool] = True
-    implicit: ClassVar[bool] = True
     on_group: ClassVar[bool] = True
     problem_types: ClassVar[tuple] = (RigidBodyProblem,)
 
-    def init(self, problem, state0, h):
-        return (tuple(jnp.asarray(x) for x in state0),)
-
     def step(self, problem, carry, h):
-        (R, Pi), = carry
+        R, Pi = carry.state
         J_d = problem.J_d
         M = problem.moment(R)
         mu = h * Pi + h * h / 2 * M
@@ -135,16 +128,15 @@ class LGVI:
             return so3.vee(F @ J_d - J_d @ F.T) - mu
 
         # F ~ exp(h Omega) to first order, in either map's coordinates.
-        sol = newton_solve(residual, h * problem.angular_velocity(Pi), self.tol, self.max_iter)
+        sol = newton_solve(residual, h * problem.angular_velocity(Pi), self.newton)
         F = self.group_map(sol.x)
         R_next = R @ F
         Pi_next = F.T @ (Pi + h / 2 * M) + h / 2 * problem.moment(R_next)
-        return ((R_next, Pi_next),), StepInfo(sol.iterations, sol.residual, sol.converged)
+        return Carry((R_next, Pi_next)), StepInfo(sol.iterations, sol.residual, sol.converged)
 
 
-@register_static
 @dataclass(frozen=True)
-class SpectralLieVI:
+class SpectralLieVI(ImplicitIntegrator):
     """Spectral Lie group variational integrator (Hall & Leok, Found. Comput. Math. 17, 2017).
 
     On a step from R_k the attitude is R(t_k + s h) = R_k tau(xi(s)), xi a
@@ -175,27 +167,24 @@ class SpectralLieVI:
     """
 
     group_map: ExpMap | CayleyMap
-    nodes: int
-    tol: float = DEFAULT_TOL
-    max_iter: int = DEFAULT_MAX_ITER
+    n_points: int  # n: degree n - 1, n Gauss points
 
     symplectic: ClassVar[bool] = True
-    implicit: ClassVar[bool] = True
     on_group: ClassVar[bool] = True
     problem_types: ClassVar[tuple] = (RigidBodyProblem,)
 
     def __post_init__(self):
-        if isinstance(self.nodes, bool) or int(self.nodes) != self.nodes or self.nodes < 2:
-            raise ValueError(f"`nodes` must be an integer >= 2, got {self.nodes!r}.")
+        if isinstance(self.n_points, bool) or int(self.n_points) != self.n_points or self.n_points < 2:
+            raise ValueError(f"`n_points` must be an integer >= 2, got {self.n_points!r}.")
 
     @property
     def order(self) -> int:
-        return 2 * (self.nodes - 1)
+        return 2 * (self.n_points - 1)
 
     @property
     def galerkin(self) -> GalerkinVI:
         """The polynomial space and quadrature (its basis, and its RK4 initial guess in the chart)."""
-        return GalerkinVI(self.nodes - 1, "modal", "gauss", self.nodes, self.tol, self.max_iter)
+        return GalerkinVI(self.n_points - 1, "modal", "gauss", self.n_points, newton=self.newton)
 
     def action(self, problem, R, coeffs, h):
         """S(R_k, c) for coefficients c of shape (n, 3) (c_0 = 0 is prepended)."""
@@ -229,24 +218,21 @@ class SpectralLieVI:
 
         chart = chart_lagrangian(self.group_map, problem, R)
         guess = self.galerkin._initial_guess(chart, jnp.zeros(3), Pi, h)[1:]
-        sol = newton_solve(residual, guess, self.tol, self.max_iter)
+        sol = newton_solve(residual, guess, self.newton)
         _, D2 = self._legendre_transforms(problem, R, sol.x, h)
         return sol.x, (R @ self.group_map(sol.x[-1]), D2), sol
 
-    def init(self, problem, state0, h):
-        return (tuple(jnp.asarray(x) for x in state0),)
-
     def step(self, problem, carry, h):
-        (R, Pi), = carry
+        R, Pi = carry.state
         _, state, sol = self.solve_step(problem, R, Pi, h)
-        return (state,), StepInfo(sol.iterations, sol.residual, sol.converged)
+        return Carry(state), StepInfo(sol.iterations, sol.residual, sol.converged)
 
     def curve(self, problem, state, h, tau) -> np.ndarray:
         """The Galerkin curve R(t_k + tau h) inside the step from ``state``, at tau in [0, 1]."""
         R, Pi = (jnp.asarray(x, dtype=jnp.float64) for x in state)
         coeffs, _, sol = jax.jit(self.solve_step, static_argnums=0)(problem, R, Pi, h)
         if not bool(sol.converged):
-            raise ConvergenceError(1, h, float(sol.residual), int(sol.iterations))
+            raise ConvergenceError(step=1, time=h, residual=float(sol.residual), iterations=int(sol.iterations))
         c = np.concatenate([np.zeros((1, 3)), np.asarray(coeffs)])
         xi = self.galerkin.basis_at(tau)[0] @ c
         return np.asarray(jax.vmap(lambda x: R @ self.group_map(x))(jnp.asarray(xi)))

@@ -13,16 +13,30 @@ The whole loop is a ``lax.while_loop``, so it runs under ``jit`` and
 
 from __future__ import annotations
 
+import math
+from dataclasses import dataclass
 from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
 from jax import lax
 
-__all__ = ["DEFAULT_MAX_ITER", "DEFAULT_TOL", "NewtonResult", "newton_solve"]
+__all__ = ["NewtonResult", "NewtonSettings", "newton_solve"]
 
-DEFAULT_TOL = 1e-12
-DEFAULT_MAX_ITER = 30
+
+@dataclass(frozen=True)
+class NewtonSettings:
+    """Newton's stopping rule: correction below ``tol * (1 + ||x||_inf)``, at most ``max_iter`` corrections."""
+
+    tol: float = 1e-12
+    max_iter: int = 30
+
+    def __post_init__(self):
+        if isinstance(self.tol, bool) or not (isinstance(self.tol, (int, float)) and math.isfinite(self.tol)
+                                              and self.tol > 0):
+            raise ValueError(f"`tol` must be a finite positive number, got {self.tol!r}.")
+        if isinstance(self.max_iter, bool) or not isinstance(self.max_iter, int) or self.max_iter < 1:
+            raise ValueError(f"`max_iter` must be an integer >= 1, got {self.max_iter!r}.")
 
 
 class NewtonResult(NamedTuple):
@@ -42,7 +56,8 @@ def _solve(A, b):
     return jnp.stack([b @ c12, c0 @ jnp.cross(b, c2), c0 @ jnp.cross(c1, b)]) / (c0 @ c12)
 
 
-def newton_solve(F, x0, tol: float = DEFAULT_TOL, max_iter: int = DEFAULT_MAX_ITER) -> NewtonResult:
+def newton_solve(F, x0, settings: NewtonSettings = NewtonSettings()) -> NewtonResult:
+    tol, max_iter = settings.tol, settings.max_iter
     shape = jnp.shape(x0)
     x0 = jnp.ravel(jnp.asarray(x0))
 

@@ -1,7 +1,8 @@
 """Stable names for every method: ``get("sprk-gauss-2")``, ``get("spectral-cheb-25")``.
 
 ``REGISTRY`` maps each listed name to a constructor taking keyword options
-(Newton ``tol``/``max_iter`` for implicit methods, ``rtol``/``atol`` for
+(the method's settings; for implicit methods also ``tol`` and ``max_iter``,
+which ``get`` gathers into their ``newton`` settings; ``rtol``/``atol`` for
 DOP853).  ``FAMILIES`` holds the families whose last name part is a count
 (stages or nodes); ``get`` accepts any member, e.g. ``spectral-legendre-40``.
 Galerkin methods are also named in full as
@@ -10,17 +11,20 @@ Galerkin methods are also named in full as
 
 from __future__ import annotations
 
+import dataclasses
 import re
 from collections.abc import Callable
 from dataclasses import dataclass
 from functools import partial
 
 from integrators import tableaus
+from integrators.base import ImplicitIntegrator
 from integrators.baselines import DOP853, RK4
 from integrators.galerkin import CONTROLS, QUADRATURES, GalerkinVI
 from integrators.hp_collocation import HPCollocation, HPLieCollocation, HPPositive
 from integrators.lie_group import LGVI, CayleyMap, ExpMap, SpectralLieVI
-from integrators.sprk import SPRK, Composition
+from integrators.newton import NewtonSettings
+from integrators.sprk import SPRK, VerletComposition
 
 __all__ = ["FAMILIES", "REGISTRY", "Family", "describe", "family_of", "get"]
 
@@ -74,10 +78,10 @@ FAMILIES: dict[str, Family] = {
 }
 
 REGISTRY: dict[str, Callable] = {
-    "stormer-verlet": lambda **o: Composition(tableaus.verlet_composition(), **o),
-    "yoshida-4": lambda **o: Composition(tableaus.yoshida4(), **o),
-    "yoshida-6": lambda **o: Composition(tableaus.yoshida6(), **o),
-    "kahan-li-8": lambda **o: Composition(tableaus.kahan_li8(), **o),
+    "stormer-verlet": lambda **o: VerletComposition(tableaus.verlet_composition(), **o),
+    "yoshida-4": lambda **o: VerletComposition(tableaus.yoshida4(), **o),
+    "yoshida-6": lambda **o: VerletComposition(tableaus.yoshida6(), **o),
+    "kahan-li-8": lambda **o: VerletComposition(tableaus.kahan_li8(), **o),
     "galerkin-lobatto-4-gauss-5": lambda **o: GalerkinVI(4, "lobatto", "gauss", 5, **o),
     "lgvi-exp": lambda **o: LGVI(ExpMap(), **o),
     "lgvi-cayley": lambda **o: LGVI(CayleyMap(), **o),
@@ -101,23 +105,38 @@ def family_of(name: str) -> tuple[Family, int] | None:
     return None
 
 
-def get(name: str, **options):
-    """The method registered under ``name``, built with ``options``."""
+_NEWTON_OPTIONS = ("tol", "max_iter")
+
+
+def _constructor(name: str) -> Callable:
     if name in REGISTRY:
-        return REGISTRY[name](**options)
+        return REGISTRY[name]
     member = family_of(name)
     if member is not None:
         family, n = member
-        return family.make(n, **options)
+        return partial(family.make, n)
     match = _GALERKIN.fullmatch(name)
     if match:
         control, degree, quadrature, points = match.groups()
-        return GalerkinVI(int(degree), control, quadrature, int(points), **options)
+        return partial(GalerkinVI, int(degree), control, quadrature, int(points))
     raise KeyError(
         f"unknown integrator {name!r}; known: {', '.join(sorted(REGISTRY))}, "
         f"or <family>-<n> for a family in {sorted(FAMILIES)}, "
         "or galerkin-<control>-<degree>-<quadrature>-<points>."
     )
+
+
+def get(name: str, **options):
+    """The method registered under ``name``, built with ``options``; ``tol`` and ``max_iter`` of an
+    implicit method become its ``newton`` settings."""
+    make = _constructor(name)
+    newton = {k: options.pop(k) for k in _NEWTON_OPTIONS if k in options}
+    if not newton:
+        return make(**options)
+    method = make(**options)
+    if not isinstance(method, ImplicitIntegrator):
+        raise TypeError(f"{name} is explicit: it takes no Newton options ({', '.join(newton)}).")
+    return dataclasses.replace(method, newton=dataclasses.replace(method.newton, **newton))
 
 
 def describe(name: str) -> dict:

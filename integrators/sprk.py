@@ -12,7 +12,7 @@ b_i abar_ij + bbar_j a_ji = b_i bbar_j and b = bbar (HLW Theorem VI.4.6),
 which :class:`~integrators.tableaus.PartitionedTableau` checks on
 construction.
 
-:class:`Composition` is the explicit kernel for separable H = T(p) + V(q):
+:class:`VerletComposition` is the explicit kernel for separable H = T(p) + V(q):
 the symmetric composition Phi_{gamma_m h} o ... o Phi_{gamma_1 h} of the
 Stormer-Verlet step (HLW Section V.3.2), written as the kick-drift sequence
 
@@ -20,7 +20,8 @@ Stormer-Verlet step (HLW Section V.3.2), written as the kick-drift sequence
     p <- p - kappa_{m+1} h dV/dq(q),
 
 with kappa_1 = gamma_1 / 2, kappa_i = (gamma_{i-1} + gamma_i) / 2,
-kappa_{m+1} = gamma_m / 2 (consecutive half kicks merged).
+kappa_{m+1} = gamma_m / 2 (consecutive half kicks merged).  (The method is
+:class:`VerletComposition`; its coefficients are a ``tableaus.Composition``.)
 """
 
 from __future__ import annotations
@@ -32,39 +33,30 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 from jax import lax
-from jax.tree_util import register_static
 
 from integrators import tableaus
-from integrators.integrate import StepInfo
-from integrators.newton import DEFAULT_MAX_ITER, DEFAULT_TOL, newton_solve
+from integrators.base import Carry, ImplicitIntegrator, Integrator, StepInfo
+from integrators.newton import newton_solve
 from integrators.problems import HamiltonianProblem
 
-__all__ = ["SPRK", "Composition"]
+__all__ = ["SPRK", "VerletComposition"]
 
 
-@register_static
 @dataclass(frozen=True)
-class SPRK:
+class SPRK(ImplicitIntegrator):
     """Partitioned Runge-Kutta method of a tableau pair; implicit (Newton) in general."""
 
     tableau: tableaus.PartitionedTableau
-    tol: float = DEFAULT_TOL
-    max_iter: int = DEFAULT_MAX_ITER
 
     symplectic: ClassVar[bool] = True
-    implicit: ClassVar[bool] = True
-    on_group: ClassVar[bool] = False
     problem_types: ClassVar[tuple] = (HamiltonianProblem,)
 
     @property
     def order(self) -> int:
         return self.tableau.order
 
-    def init(self, problem, state0, h):
-        return (tuple(jnp.asarray(x) for x in state0),)
-
     def step(self, problem, carry, h):
-        (q, p), = carry
+        q, p = carry.state
         A, A_bar = jnp.asarray(self.tableau.A), jnp.asarray(self.tableau.A_bar)
         b, b_bar = jnp.asarray(self.tableau.B), jnp.asarray(self.tableau.B_bar)
         s = b.shape[0]
@@ -81,35 +73,29 @@ class SPRK:
 
         f_q, f_p = problem.vector_field(q, p)
         guess = jnp.stack([jnp.broadcast_to(f_q, (s, q.shape[0])), jnp.broadcast_to(f_p, (s, q.shape[0]))])
-        sol = newton_solve(residual, guess, self.tol, self.max_iter)
+        sol = newton_solve(residual, guess, self.newton)
         K, L = sol.x
         state = (q + h * b @ K, p + h * b_bar @ L)
-        return (state,), StepInfo(sol.iterations, sol.residual, sol.converged)
+        return Carry(state), StepInfo(sol.iterations, sol.residual, sol.converged)
 
 
-@register_static
 @dataclass(frozen=True)
-class Composition:
-    """Explicit symmetric composition of Stormer-Verlet for separable H."""
+class VerletComposition(Integrator):
+    """Explicit symmetric composition of Stormer-Verlet for separable H, with coefficients ``coefficients``."""
 
-    composition: tableaus.Composition
+    coefficients: tableaus.Composition
 
     symplectic: ClassVar[bool] = True
-    implicit: ClassVar[bool] = False
-    on_group: ClassVar[bool] = False
     requires_separable: ClassVar[bool] = True
     problem_types: ClassVar[tuple] = (HamiltonianProblem,)
 
     @property
     def order(self) -> int:
-        return self.composition.order
-
-    def init(self, problem, state0, h):
-        return (tuple(jnp.asarray(x) for x in state0),)
+        return self.coefficients.order
 
     def step(self, problem, carry, h):
-        (q, p), = carry
-        gamma = np.asarray(self.composition.gamma)
+        q, p = carry.state
+        gamma = np.asarray(self.coefficients.gamma)
         kappa = np.concatenate([[gamma[0] / 2], (gamma[:-1] + gamma[1:]) / 2])
 
         # For separable H, dH/dq depends on q alone and dH/dp on p alone.  The
@@ -123,4 +109,4 @@ class Composition:
 
         (q, p), _ = lax.scan(kick_drift, (q, p), (jnp.asarray(gamma), jnp.asarray(kappa)))
         p = p - gamma[-1] / 2 * h * problem.dH_dq(q, p)
-        return ((q, p),), StepInfo.explicit()
+        return Carry((q, p)), StepInfo.explicit()

@@ -43,8 +43,8 @@ def test_matching_nodes_reproduce_the_sprk(hp, sprk, kepler_suite):
 
 def _step_map(method, problem, h):
     def one(q, p):
-        (state,), info = method.step(problem, method.init(problem, (q, p), h), h)
-        return state[0], state[1], info.converged
+        carry, info = method.step(problem, method.init(problem, (q, p), h), h)
+        return *carry.state, info.converged
     return jax.jit(jax.vmap(one))
 
 
@@ -115,8 +115,8 @@ def test_energy_and_angular_momentum_bounded_over_ten_thousand_steps(name, h, ke
 
 @pytest.mark.parametrize(("kwargs", "message"), [
     ({"stages": 0}, "`stages` must be an integer >= 1"),
-    ({"stages": 1, "nodes": "cheb"}, "`stages` must be an integer >= 2 for 'cheb'"),
-    ({"stages": 3, "nodes": "chebyshev"}, "must be one of"),
+    ({"stages": 1, "node_family": "cheb"}, "`stages` must be an integer >= 2 for 'cheb'"),
+    ({"stages": 3, "node_family": "chebyshev"}, "must be one of"),
     ({"stages": 3, "quadrature": "lobatto", "quad_points": 1}, "`quad_points` must be an integer >= 2"),
 ])
 def test_bad_settings_are_refused(kwargs, message):

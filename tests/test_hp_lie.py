@@ -77,8 +77,8 @@ def test_s_nodes_with_s_plus_one_gauss_points_is_the_spectral_lie_vi(tau):
 
     def step_map(method):
         def one(R, Pi):
-            (state,), info = method.step(problem, method.init(problem, (R, Pi), 0.6), 0.6)
-            return state[0], state[1], info.converged
+            carry, info = method.step(problem, method.init(problem, (R, Pi), 0.6), 0.6)
+            return *carry.state, info.converged
         return jax.jit(jax.vmap(one))(jnp.asarray(ref_R), jnp.asarray(ref_Pi))
 
     Ra, Pa, ok_a = step_map(hp)

@@ -126,3 +126,25 @@ def test_failed_solve_reports_the_steps_before_it():
         integrate(integrators.get("sprk-gauss-3", max_iter=4), kepler.HAMILTONIAN, (q[0], p[0]), 0.5, 20,
                   segment_steps=4, on_segment=lambda k, t, q, p: seen.append((k, len(t))))
     assert sum(n for _, n in seen) == info.value.step  # the initial state and every step before the failure
+
+
+def test_convergence_error_takes_a_message_or_the_fields():
+    assert str(ConvergenceError("the samples did not converge")) == "the samples did not converge"
+    exc = ConvergenceError(step=3, time=0.3, residual=1e-5, iterations=30, sample=7)
+    assert (exc.step, exc.time, exc.residual, exc.iterations, exc.sample) == (3, 0.3, 1e-5, 30, 7)
+    assert str(exc).startswith("Newton did not converge at step 3 (t = 0.3) for sample 7: residual 1.000e-05 "
+                               "after 30 iterations")
+
+
+def test_solve_ensemble_names_the_first_member_that_failed():
+    # sprk-gauss-3 with four Newton iterations converges near apocentre but not through pericentre
+    q, p = kepler.kepler_orbit(np.array([np.pi, np.pi, 0.0]), 0.6)
+    method = integrators.get("sprk-gauss-3", max_iter=4)
+    (q_end, p_end), info = jax.jit(integrators.solve_ensemble, static_argnums=(0, 1, 4))(
+        method, kepler.HAMILTONIAN, (q, p), 0.5, 1)
+    assert list(np.asarray(info.converged)) == [True, True, False]
+    with pytest.raises(ConvergenceError, match="member 2 \\(of 3, 1 failed\\)") as caught:
+        info.check()
+    assert caught.value.sample == 2
+    (q_one, p_one), _ = solve(method, kepler.HAMILTONIAN, (q[0], p[0]), 0.5, 1)
+    np.testing.assert_array_equal(np.asarray(q_end[0]), np.asarray(q_one[-1]))

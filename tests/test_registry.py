@@ -34,7 +34,7 @@ def test_unknown_name_lists_the_known_ones():
 
 
 def test_options_reach_the_method():
-    assert integrators.get("sprk-gauss-2", tol=1e-10, max_iter=7).max_iter == 7
+    assert integrators.get("sprk-gauss-2", tol=1e-10, max_iter=7).newton.max_iter == 7
     assert integrators.get("dop853", rtol=1e-6).rtol == 1e-6
 
 

@@ -1,0 +1,141 @@
+"""The integrator contract, stated once.
+
+An integrator is a frozen dataclass of its settings (tableau, nodes, quadrature, group map, Newton
+settings) deriving from :class:`Integrator`, with declared traits:
+
+- ``order``: order at the step points (None where none is established, e.g. spectral methods);
+- ``symplectic``, ``implicit``, ``on_group`` (the state lives on T*SO(3)), ``requires_separable``
+  (the method evaluates dH/dq and dH/dp at different arguments, so H must be T(p) + V(q));
+- ``problem_types``: the problem classes it integrates (integrators/problems.py).
+
+It provides ``init(problem, state0, h) -> carry`` and ``step(problem, carry, h) -> (carry, StepInfo)``,
+pure JAX functions, so ``integrate`` runs them in one ``lax.scan`` under ``jit`` and ``jax.vmap`` runs
+ensembles.  The carry is a :class:`Carry`: the state and what the next step's solve starts from (a warm
+start; None for methods that do not use one).  Subclasses are registered as static pytree nodes, so an
+integrator can be a static argument of ``jax.jit`` (its settings are part of the compiled program).
+
+:class:`ImplicitIntegrator` adds one field, ``newton`` (integrators/newton.py), and
+:class:`ExternalIntegrator` is for methods that are not JAX code (scipy's DOP853): they provide
+``run(problem, state0, h, n_steps) -> Trajectory`` instead of ``init``/``step``.
+"""
+
+from __future__ import annotations
+
+import abc
+from dataclasses import dataclass, field
+from typing import Any, ClassVar, NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jax.tree_util import register_static
+
+from integrators.newton import NewtonSettings
+
+__all__ = ["Carry", "ConvergenceError", "ExternalIntegrator", "ImplicitIntegrator", "Integrator", "StepInfo",
+           "Trajectory"]
+
+
+class StepInfo(NamedTuple):
+    """Cost and outcome of one step's nonlinear solve (zeros for explicit methods)."""
+
+    iterations: jax.Array  # int32: Newton corrections taken
+    residual: jax.Array  # max norm of the residual at the accepted iterate
+    converged: jax.Array  # bool
+
+    @staticmethod
+    def explicit() -> StepInfo:
+        return StepInfo(jnp.int32(0), jnp.float64(0.0), jnp.bool_(True))
+
+
+class Carry(NamedTuple):
+    """What one step hands to the next: the state (q, p) or (R, Pi), and the next solve's warm start."""
+
+    state: tuple
+    warm: Any = None
+
+
+@dataclass(frozen=True)
+class Trajectory:
+    """States at t_k = k h, k = 0..n_steps, and per-step solver info."""
+
+    times: np.ndarray  # (n_steps + 1,)
+    q: np.ndarray  # (n_steps + 1, dim) or (n_steps + 1, 3, 3)
+    p: np.ndarray  # (n_steps + 1, dim) or (n_steps + 1, 3)
+    iterations: np.ndarray  # (n_steps,)
+    residuals: np.ndarray  # (n_steps,)
+    wall_time_s: float  # run time, compilation excluded
+    compile_time_s: float  # 0.0 when the compiled scan came from the cache
+
+
+class ConvergenceError(RuntimeError):
+    """A nonlinear solve did not converge: the message, and where it happened when that is known.
+
+    ``ConvergenceError(step=12, time=1.2, residual=3e-5, iterations=30)`` writes the standard message;
+    ``sample`` names the ensemble member (the first that failed).
+    """
+
+    def __init__(self, message: str | None = None, *, step: int | None = None, time: float | None = None,
+                 residual: float | None = None, iterations: int | None = None, sample: int | None = None):
+        self.step, self.time, self.residual, self.iterations, self.sample = step, time, residual, iterations, sample
+        if message is None:
+            where = f" at step {step}" if step is not None else ""
+            where += f" (t = {time:.6g})" if time is not None else ""
+            where += f" for sample {sample}" if sample is not None else ""
+            what = f": residual {residual:.3e}" if residual is not None else ""
+            what += f" after {iterations} iterations" if iterations is not None else ""
+            message = (f"Newton did not converge{where}{what}. Try a smaller `h`, a better-conditioned method, "
+                       "or a larger `max_iter`.")
+        super().__init__(message)
+
+
+class _Traits:
+    """The declared traits, with their defaults (module docstring)."""
+
+    order: ClassVar[int | None] = None
+    symplectic: ClassVar[bool] = False
+    implicit: ClassVar[bool] = False
+    on_group: ClassVar[bool] = False
+    requires_separable: ClassVar[bool] = False
+    problem_types: ClassVar[tuple] = ()
+
+
+class Integrator(_Traits, abc.ABC):
+    """A one-step method as pure JAX functions ``init`` and ``step`` (module docstring)."""
+
+    def __init_subclass__(cls, **kwargs):
+        super().__init_subclass__(**kwargs)
+        register_static(cls)
+
+    def init(self, problem, state0, h) -> Carry:
+        """The carry of the first step: the state as arrays, and no warm start."""
+        return Carry(tuple(jnp.asarray(x) for x in state0))
+
+    @abc.abstractmethod
+    def step(self, problem, carry: Carry, h) -> tuple[Carry, StepInfo]:
+        """One step of size ``h``.
+
+        Arguments:
+            problem: the problem (one of ``problem_types``), closed into the compiled step.
+            carry: the :class:`Carry` returned by ``init`` or by the previous step.
+            h: the step size (a traced scalar).
+
+        Returns:
+            ``(carry, info)``: the carry at t + h and the :class:`StepInfo` of the step's solve.
+        """
+
+
+@dataclass(frozen=True)
+class ImplicitIntegrator(Integrator):
+    """An integrator whose step solves nonlinear equations by Newton's method (integrators/newton.py)."""
+
+    implicit: ClassVar[bool] = True
+    newton: NewtonSettings = field(default=NewtonSettings(), kw_only=True)
+
+
+class ExternalIntegrator(_Traits, abc.ABC):
+    """A method that is not JAX code; it runs the whole span at once."""
+
+    @abc.abstractmethod
+    def run(self, problem, state0, h: float, n_steps: int) -> Trajectory:
+        """States at t_k = k h for k = 0..n_steps from the checked ``state0`` (float64 arrays)."""
