@@ -42,7 +42,7 @@ from __future__ import annotations
 import contextlib
 import time
 from dataclasses import dataclass
-from functools import cache
+from functools import cache, partial
 
 import jax
 import jax.numpy as jnp
@@ -115,60 +115,48 @@ def problem(case: str) -> RigidBodyProblem:
 
 # ---- advection ----
 
-def advect(method, prob, R, Pi, h: float, n_steps: int, diffusion: float = 0.0, key=None):
-    """(R, Pi) of every sample after n_steps (``jax.vmap`` of the integrator over samples), with, for
-    diffusion > 0, an exact heat step R <- R exp(theta n) after every integrator step (module docstring)."""
+def advect(method, prob, R, Pi, h: float, n_steps: int, diffusion: float = 0.0, key=None, what: str = "the samples"):
+    """(R, Pi) of every sample after n_steps (integrators.solve_ensemble), with, for diffusion > 0, an exact
+    heat step R <- R exp(theta n) after every integrator step (module docstring).  ConvergenceError names the
+    first sample whose solve failed."""
     R, Pi = jnp.asarray(R, float), jnp.asarray(Pi, float)
     if diffusion == 0.0:
-        return _advect_jit(method, prob, h, n_steps)(R, Pi)
-    theta_grid, cdf = so3_harmonic.heat_kernel_angle_cdf(diffusion * h)
-    return _advect_diffusing_jit(method, prob, h, n_steps)(R, Pi, key, jnp.asarray(theta_grid), jnp.asarray(cdf))
+        (R, Pi), info = _advect_jit(method, prob, h, n_steps)((R, Pi))
+    else:
+        theta_grid, cdf = so3_harmonic.heat_kernel_angle_cdf(diffusion * h)
+        (R, Pi), info = _advect_diffusing_jit(method, prob, h, n_steps)(R, Pi, key, jnp.asarray(theta_grid),
+                                                                        jnp.asarray(cdf))
+    info.check(what)
+    return np.asarray(R), np.asarray(Pi)
 
 
 @cache
 def _advect_jit(method, prob, h, n_steps):
-    def one(R0, Pi0):
-        (Rs, Pis), info = integrators.solve(method, prob, (R0, Pi0), h, n_steps)
-        return Rs[-1], Pis[-1], info.converged.all()
-
-    def run(R, Pi):
-        Rf, Pif, ok = jax.vmap(one)(R, Pi)
-        return Rf, Pif, jnp.all(ok)
-
-    return jax.jit(run)
+    return jax.jit(partial(integrators.solve_ensemble, method, prob, h=h, n_steps=n_steps))
 
 
 @cache
 def _advect_diffusing_jit(method, prob, h, n_steps):
-    one_step = jax.vmap(lambda R0, Pi0: _last(integrators.solve(method, prob, (R0, Pi0), h, 1)))
-
     def run(R, Pi, key, theta_grid, cdf):
         def step(carry, k):
-            R, Pi, ok = carry
-            R, Pi, converged = one_step(R, Pi)
+            (R, Pi), info = carry
+            (R, Pi), step_info = integrators.solve_ensemble(method, prob, (R, Pi), h, 1)
             ka, kb = jax.random.split(k)
             axis = jax.random.normal(ka, (len(R), 3))
             axis = axis / jnp.linalg.norm(axis, axis=1, keepdims=True)
             theta = jnp.interp(jax.random.uniform(kb, (len(R),)), cdf, theta_grid)
             R = R @ jax.vmap(so3.exp)(theta[:, None] * axis)
-            return (R, Pi, ok & jnp.all(converged)), None
+            info = integrators.EnsembleInfo(info.converged & step_info.converged,
+                                            jnp.maximum(info.residual, step_info.residual),
+                                            jnp.maximum(info.iterations, step_info.iterations))
+            return ((R, Pi), info), None
 
-        (R, Pi, ok), _ = jax.lax.scan(step, (R, Pi, True), jax.random.split(key, n_steps))
-        return R, Pi, ok
+        n = len(R)
+        info0 = integrators.EnsembleInfo(jnp.ones(n, bool), jnp.zeros(n), jnp.zeros(n, jnp.int32))
+        (state, info), _ = jax.lax.scan(step, ((R, Pi), info0), jax.random.split(key, n_steps))
+        return state, info
 
     return jax.jit(run)
-
-
-def _last(solution):
-    (Rs, Pis), info = solution
-    return Rs[-1], Pis[-1], info.converged.all()
-
-
-def _checked(result, what: str):
-    R, Pi, ok = result
-    if not bool(ok):
-        raise integrators.ConvergenceError(f"a Newton solve did not converge while advecting {what}")
-    return np.asarray(R), np.asarray(Pi)
 
 
 def flow_volume_error(method, case: str, h: float, n_steps: int) -> float:
@@ -336,8 +324,7 @@ def frames(settings: Settings, method, h: float, n_steps: int, progress=None):
         keys = jax.random.split(jax.random.PRNGKey(settings.seed), settings.frames)
         for j in range(settings.frames + 1):
             if j:
-                R, Pi = _checked(advect(method, prob, R, Pi, h, per_frame, settings.diffusion, keys[j - 1]),
-                                 "the samples")
+                R, Pi = advect(method, prob, R, Pi, h, per_frame, settings.diffusion, keys[j - 1])
             flmn = so3_harmonic.coefficients_from_samples(R, L)
             if settings.kde > 0:
                 flmn = so3_harmonic.heat(flmn, 1.0, settings.kde)
@@ -353,7 +340,7 @@ def frames(settings: Settings, method, h: float, n_steps: int, progress=None):
     Q, Pi = np.broadcast_to(np.eye(3), (len(nodes), 3, 3)), nodes
     for j in range(settings.frames + 1):
         if j:
-            Q, Pi = _checked(advect(method, prob, Q, Pi, h, per_frame), "the quadrature nodes")
+            Q, Pi = advect(method, prob, Q, Pi, h, per_frame, what="the quadrature nodes")
         t = j * per_frame * h
         flmn = so3_harmonic.forward(pullback_on_grid(c.F0, Q, weights, L), L)
         if progress:

@@ -10,12 +10,13 @@ averaging bias is reached.  Shown on the pendulum H = p^2 / 2 - cos q from a Gau
 
 from __future__ import annotations
 
+from functools import cache, partial
+
 import jax
 import jax.numpy as jnp
 import numpy as np
 
-import integrators
-from integrators import HamiltonianProblem, solve
+from integrators import HamiltonianProblem, solve_ensemble
 
 
 def _pendulum_energy(q, p):
@@ -36,20 +37,19 @@ def gaussian_density(mean, sigma):
 
 
 def advect(method, q, p, h, n_steps, problem=PENDULUM):
-    """Final states of every sample after n_steps of ``method`` (``jax.vmap`` over samples), as numpy arrays.
+    """Final states of every sample after n_steps of ``method`` (integrators.solve_ensemble), as numpy arrays.
 
     q, p: (M, dim) arrays, or (M,) for a one-degree-of-freedom problem (returned in the same shape)."""
     q, p = jnp.asarray(q, float), jnp.asarray(p, float)
     shape = q.shape
-
-    def one(q0, p0):
-        (qs, ps), info = solve(method, problem, (q0, p0), h, n_steps)
-        return qs[-1], ps[-1], info.converged.all()
-
-    qf, pf, ok = jax.jit(jax.vmap(one))(q.reshape(len(q), -1), p.reshape(len(p), -1))
-    if not bool(jnp.all(ok)):
-        raise integrators.ConvergenceError("a sample's Newton solve did not converge")
+    (qf, pf), info = _solve_ensemble(method, problem, h, n_steps)((q.reshape(len(q), -1), p.reshape(len(p), -1)))
+    info.check("the samples")
     return np.asarray(qf).reshape(shape), np.asarray(pf).reshape(shape)
+
+
+@cache
+def _solve_ensemble(method, problem, h, n_steps):
+    return jax.jit(partial(solve_ensemble, method, problem, h=h, n_steps=n_steps))
 
 
 def liouville_density(method, density0, q, p, h, n_steps, problem=PENDULUM):
