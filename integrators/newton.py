@@ -1,14 +1,21 @@
-"""The one nonlinear solver: Newton's method with an autodiff Jacobian.
+"""The nonlinear solves: Newton's method, full or simplified, adaptive or with a fixed iteration count.
 
-Solves F(x) = 0 for x of any shape (flattened internally):
-x_{k+1} = x_k - J(x_k)^{-1} F(x_k), J = dF/dx by forward-mode autodiff.
-It stops when the Newton correction is below ``tol * (1 + ||x||_inf)``
-(max norm): in the quadratic regime the error after that step is of order
-the square of the correction, so the iterate is at round-off.  It also stops
-at ``max_iter`` or on a non-finite correction; ``converged`` is False then.
+Solves F(x) = 0 for x of any shape (flattened internally) by
 
-The whole loop is a ``lax.while_loop``, so it runs under ``jit`` and
-``vmap`` and every implicit method reports its cost the same way.
+    x_{k+1} = x_k - J_k^{-1} F(x_k),
+
+with J_k = dF/dx(x_k) (``jacobian="full"``) or J_0 at the starting point for every correction
+(``"simplified"``: one Jacobian and one factorization per solve, linear convergence; HLW Section
+VIII.5).  The Jacobian is the method's structured one where it passes ``jacobian``, else forward-mode
+autodiff of F (the reference that structured Jacobians are tested against).
+
+Stopping rule: the correction is below ``tol * (1 + ||x||_inf)`` (max norm); in the quadratic regime the
+error after that step is of order the square of the correction, so the iterate is at round-off.  The
+adaptive solve (a ``lax.while_loop``) also stops at ``max_iter`` or on a non-finite correction.  With
+``fixed_iterations = k`` it takes exactly k corrections in a ``lax.fori_loop`` (under ``jax.vmap`` every
+member of an ensemble then does the same work, with no convergence test per iteration), and
+``converged`` still says whether the last correction met the rule: a member that needed more is
+reported, never silently wrong.
 """
 
 from __future__ import annotations
@@ -19,24 +26,37 @@ from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
+import jax.scipy.linalg
 from jax import lax
 
 __all__ = ["NewtonResult", "NewtonSettings", "newton_solve"]
 
+JACOBIANS = ("full", "simplified")
+
+
+def _positive_int(value, name: str) -> None:
+    if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+        raise ValueError(f"`{name}` must be an integer >= 1, got {value!r}.")
+
 
 @dataclass(frozen=True)
 class NewtonSettings:
-    """Newton's stopping rule: correction below ``tol * (1 + ||x||_inf)``, at most ``max_iter`` corrections."""
+    """Stopping rule and variant of the Newton solve (module docstring)."""
 
     tol: float = 1e-12
     max_iter: int = 30
+    jacobian: str = "full"  # "full" or "simplified"
+    fixed_iterations: int | None = None  # exactly this many corrections (fori_loop), e.g. for ensembles
 
     def __post_init__(self):
         if isinstance(self.tol, bool) or not (isinstance(self.tol, (int, float)) and math.isfinite(self.tol)
                                               and self.tol > 0):
             raise ValueError(f"`tol` must be a finite positive number, got {self.tol!r}.")
-        if isinstance(self.max_iter, bool) or not isinstance(self.max_iter, int) or self.max_iter < 1:
-            raise ValueError(f"`max_iter` must be an integer >= 1, got {self.max_iter!r}.")
+        _positive_int(self.max_iter, "max_iter")
+        if self.jacobian not in JACOBIANS:
+            raise ValueError(f"`jacobian` must be one of {', '.join(JACOBIANS)}, got {self.jacobian!r}.")
+        if self.fixed_iterations is not None:
+            _positive_int(self.fixed_iterations, "fixed_iterations")
 
 
 class NewtonResult(NamedTuple):
@@ -46,37 +66,63 @@ class NewtonResult(NamedTuple):
     converged: jax.Array  # bool
 
 
-def _solve(A, b):
-    """A^-1 b; 3x3 systems by Cramer's rule (vmapped over an ensemble, batched LAPACK calls on 3x3
-    matrices cost more than the rest of an LGVI step)."""
-    if A.shape != (3, 3):
-        return jnp.linalg.solve(A, b)
-    c0, c1, c2 = A[:, 0], A[:, 1], A[:, 2]
-    c12 = jnp.cross(c1, c2)
-    return jnp.stack([b @ c12, c0 @ jnp.cross(b, c2), c0 @ jnp.cross(c1, b)]) / (c0 @ c12)
+def _factor(A):
+    """A factorization of A for :func:`_solve`: 3x3 systems by Cramer's rule (vmapped over an ensemble,
+    batched LAPACK calls on 3x3 matrices cost more than the rest of an LGVI step), others by LU."""
+    if A.shape == (3, 3):
+        return A
+    return jax.scipy.linalg.lu_factor(A)
 
 
-def newton_solve(F, x0, settings: NewtonSettings = NewtonSettings()) -> NewtonResult:
-    tol, max_iter = settings.tol, settings.max_iter
+def _solve(factored, b):
+    if not isinstance(factored, tuple):
+        c0, c1, c2 = factored[:, 0], factored[:, 1], factored[:, 2]
+        c12 = jnp.cross(c1, c2)
+        return jnp.stack([b @ c12, c0 @ jnp.cross(b, c2), c0 @ jnp.cross(c1, b)]) / (c0 @ c12)
+    return jax.scipy.linalg.lu_solve(factored, b)
+
+
+def newton_solve(F, x0, settings: NewtonSettings = NewtonSettings(), jacobian=None) -> NewtonResult:
+    """Solve F(x) = 0 from x0; ``jacobian(x)`` is dF/dx as an (n, n) matrix of the flattened x and F."""
+    tol = settings.tol
     shape = jnp.shape(x0)
     x0 = jnp.ravel(jnp.asarray(x0))
 
     def flat_F(x):
         return jnp.ravel(F(jnp.reshape(x, shape)))
 
-    def cond(carry):
-        _, it, done, finite = carry
-        return (it < max_iter) & ~done & finite
+    def flat_J(x):
+        if jacobian is None:
+            return jax.jacfwd(flat_F)(x)
+        return jnp.reshape(jacobian(jnp.reshape(x, shape)), (x.size, x.size))
 
-    def body(carry):
-        x, it, _, _ = carry
-        dx = _solve(jax.jacfwd(flat_F)(x), flat_F(x))
+    simplified = settings.jacobian == "simplified"
+    fixed = _factor(flat_J(x0)) if simplified else None
+
+    def correct(x):
+        """One correction: the new iterate, whether it met the stopping rule, and whether it is finite."""
+        dx = _solve(fixed if simplified else _factor(flat_J(x)), flat_F(x))
         x_new = x - dx
         size = jnp.max(jnp.abs(dx))
-        done = size <= tol * (1.0 + jnp.max(jnp.abs(x_new)))
-        return x_new, it + 1, done, jnp.isfinite(size)
+        return x_new, size <= tol * (1.0 + jnp.max(jnp.abs(x_new))), jnp.isfinite(size)
 
-    init = (x0, jnp.int32(0), jnp.bool_(False), jnp.bool_(True))
-    x, it, done, finite = lax.while_loop(cond, body, init)
+    if settings.fixed_iterations is not None:
+        def body(_, carry):
+            x, _, _ = carry
+            return correct(x)
+
+        x, done, finite = lax.fori_loop(0, settings.fixed_iterations, body, (x0, jnp.bool_(False), jnp.bool_(True)))
+        it = jnp.int32(settings.fixed_iterations)
+    else:
+        def cond(carry):
+            _, it, done, finite = carry
+            return (it < settings.max_iter) & ~done & finite
+
+        def body(carry):
+            x, it, _, _ = carry
+            x, done, finite = correct(x)
+            return x, it + 1, done, finite
+
+        x, it, done, finite = lax.while_loop(cond, body, (x0, jnp.int32(0), jnp.bool_(False), jnp.bool_(True)))
     residual = jnp.max(jnp.abs(flat_F(x))) if x.size else jnp.float64(0.0)
     return NewtonResult(jnp.reshape(x, shape), it, residual, done & finite & jnp.isfinite(residual))
