@@ -31,7 +31,7 @@ import numpy as np
 
 from integrators import HamiltonianProblem, LagrangianProblem
 from suites import metrics
-from suites.base import Param, Suite
+from suites.base import HStudy, NodesStudy, Param, SuiteSpec, TrajectorySuite
 
 PARAMS = {"e": Param(0.6, "eccentricity, 0 <= e < 1")}
 
@@ -145,7 +145,7 @@ def predicted_rho(e: float, h: float) -> float:
     return float(dp + np.sqrt(dp * dp + 1.0))
 
 
-def make(e: float = PARAMS["e"].default, h: float = 2.0, n_steps: int = 100) -> Suite:
+def make(e: float = PARAMS["e"].default, h: float = 2.0, n_steps: int = 100) -> TrajectorySuite:
     """The Kepler suite at eccentricity ``e``."""
     if not (0.0 <= e < 1.0):
         raise ValueError(f"`e` must satisfy 0 <= e < 1, got {e!r}.")
@@ -170,7 +170,7 @@ def make(e: float = PARAMS["e"].default, h: float = 2.0, n_steps: int = 100) -> 
         return per_step, summary
 
     info = {"rho": predicted_rho(e, h), "singularity_distance": singularity_distance(e)} if e > 0 else {}
-    return Suite(
+    return TrajectorySuite(
         name="kepler",
         params={"e": float(e)},
         problems=(LAGRANGIAN, HAMILTONIAN),
@@ -182,13 +182,9 @@ def make(e: float = PARAMS["e"].default, h: float = 2.0, n_steps: int = 100) -> 
         reference_provenance="closed form: Kepler's equation solved by Newton to round-off (suites/kepler.py)",
         metrics=suite_metrics,
         metric_docs=METRIC_DOCS,
+        error_metric="final_position_error",
         info=info,
     )
-
-
-# `geomint converge kepler --vary h`: final error at t = 10 (1.6 orbits, two
-# pericentre passages: the nonlinear regime), h = h0 / 2^k.
-CONVERGE_H = {"t_end": 10.0}
 
 
 def default_h0(order: int, e: float = PARAMS["e"].default) -> float:
@@ -199,5 +195,11 @@ def default_h0(order: int, e: float = PARAMS["e"].default) -> float:
     return min(0.05 * 2 ** ((order - 2) / 2), (1.0 - e) ** 1.5)
 
 
-# `geomint converge kepler --vary nodes`: the seed's setting, h = 2.0 and 100 steps.
-CONVERGE_NODES = {"h": 2.0, "n_steps": 100}
+SPEC = SuiteSpec(
+    name="kepler", doc="planar Kepler orbit of eccentricity e against the exact solution of Kepler's equation",
+    make=make, params=PARAMS, integrators=DEFAULT_INTEGRATORS,
+    # --vary h: the final error at t = 10 (1.6 orbits, two pericentre passages: the nonlinear regime)
+    converge_h=HStudy(t_end=10.0, h0=default_h0),
+    # --vary nodes: the talk's setting, h = 2.0 and 100 steps
+    converge_nodes=NodesStudy(h=2.0, n_steps=100),
+)

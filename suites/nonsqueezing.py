@@ -24,11 +24,10 @@ from scipy.linalg import expm
 
 from integrators import HamiltonianProblem, LagrangianProblem
 from suites import metrics
-from suites.base import Suite
+from suites.base import HStudy, SuiteSpec, TrajectorySuite
 
 K = np.array([[1.5, -0.5], [-0.5, 1.5]])
 COPIES = 4
-PARAMS: dict = {}
 METRIC_DOCS = {
     "min_area_ratio_q1p1": "min_k area of the (q1, p1) projection of M^k B_r over pi r^2 (>= 1: nonsqueezing)",
     "min_area_ratio_q2p2": "min_k area of the (q2, p2) projection over pi r^2",
@@ -39,8 +38,6 @@ METRIC_DOCS = {
     "newton_iterations_max": "max Newton iterations in one step",
 }
 DEFAULT_INTEGRATORS = ("stormer-verlet", "yoshida-4", "sprk-gauss-2", "hp-gauss-2", "rk4")
-CONVERGE_H = {"t_end": 10.0}
-_Kj = jnp.asarray(K)
 
 
 def _blocks(x):
@@ -49,12 +46,12 @@ def _blocks(x):
 
 def hamiltonian(q, p):
     qs, ps = _blocks(q), _blocks(p)
-    return 0.5 * jnp.sum(ps * ps) + 0.5 * jnp.sum(qs * (qs @ _Kj))
+    return 0.5 * jnp.sum(ps * ps) + 0.5 * jnp.sum(qs * (qs @ jnp.asarray(K)))
 
 
 def lagrangian(q, v):
     qs, vs = _blocks(q), _blocks(v)
-    return 0.5 * jnp.sum(vs * vs) - 0.5 * jnp.sum(qs * (qs @ _Kj))
+    return 0.5 * jnp.sum(vs * vs) - 0.5 * jnp.sum(qs * (qs @ jnp.asarray(K)))
 
 
 INVARIANTS = (("energy", hamiltonian),)
@@ -85,7 +82,7 @@ def exact_flow(times) -> np.ndarray:
     return np.array([expm(t * A) for t in np.atleast_1d(times)])
 
 
-def make(h: float = 0.5, n_steps: int = 2000) -> Suite:
+def make(h: float = 0.5, n_steps: int = 2000) -> TrajectorySuite:
     """Four copies of the coupled oscillators from the unit vectors (their states are M^k's columns)."""
     eye = np.eye(4)
     q0, p0 = eye[:2].T.ravel(), eye[2:].T.ravel()  # copy j: (q, p) = e_j
@@ -109,7 +106,7 @@ def make(h: float = 0.5, n_steps: int = 2000) -> Suite:
         }
         return per_step, summary
 
-    return Suite(
+    return TrajectorySuite(
         name="nonsqueezing", params={}, problems=(LAGRANGIAN, HAMILTONIAN), state0=(q0, p0), h=h, n_steps=n_steps,
         integrators=DEFAULT_INTEGRATORS, reference=reference,
         reference_provenance="closed form: the flow matrix exp(t A) (scipy.linalg.expm)",
@@ -121,4 +118,7 @@ def default_h0(order: int, **_params) -> float:
     return 0.2
 
 
-__all__ = ["area_ratios", "exact_flow", "flow_matrices", "make"]
+SPEC = SuiteSpec(name="nonsqueezing", doc="projected areas of the step map's image of a ball (Gromov's nonsqueezing)",
+                 make=make, params={}, integrators=DEFAULT_INTEGRATORS, converge_h=HStudy(t_end=10.0, h0=default_h0))
+
+__all__ = ["SPEC", "area_ratios", "exact_flow", "flow_matrices", "make"]

@@ -40,7 +40,7 @@ from scipy.special import ellipj, ellipk, ellipkinc
 
 from integrators import RigidBodyProblem, so3
 from suites import metrics
-from suites.base import Param, Suite
+from suites.base import HStudy, NodesStudy, Param, SuiteSpec, TrajectorySuite
 
 PARAMS = {
     "I1": Param(2.0, "principal moment of inertia about body axis 1 (> 0)"),
@@ -65,8 +65,6 @@ METRIC_DOCS = {
 }
 
 DEFAULT_INTEGRATORS = ("lgvi-exp", "lgvi-cayley", "rk4-so3")
-
-CONVERGE_H = {"t_end": 10.0}
 
 
 def default_h0(order: int, **_params) -> float:
@@ -225,7 +223,7 @@ def attitude(times, inertia, Pi0, R0=None) -> np.ndarray:
 
 def make(I1: float = PARAMS["I1"].default, I2: float = PARAMS["I2"].default, I3: float = PARAMS["I3"].default,
          Pi1: float = PARAMS["Pi1"].default, Pi2: float = PARAMS["Pi2"].default,
-         Pi3: float = PARAMS["Pi3"].default, h: float = 0.1, n_steps: int = 1000) -> Suite:
+         Pi3: float = PARAMS["Pi3"].default, h: float = 0.1, n_steps: int = 1000) -> TrajectorySuite:
     """The free rigid body with principal moments (I1, I2, I3), Pi0 = (Pi1, Pi2, Pi3), R0 = I."""
     for name, value in (("I1", I1), ("I2", I2), ("I3", I3)):
         if not (np.isfinite(value) and value > 0):
@@ -260,7 +258,7 @@ def make(I1: float = PARAMS["I1"].default, I2: float = PARAMS["I2"].default, I3:
         }
         return per_step, summary
 
-    return Suite(
+    return TrajectorySuite(
         name="rigid_body",
         params={"I1": float(I1), "I2": float(I2), "I3": float(I3), "Pi1": float(Pi1), "Pi2": float(Pi2),
                 "Pi3": float(Pi3)},
@@ -309,8 +307,12 @@ def _problem(inertia) -> RigidBodyProblem:
     return _PROBLEMS[inertia]
 
 
-__all__ = ["PARAMS", "EulerSolution", "attitude", "body_momentum", "euler_solution", "make"]
+SPEC = SuiteSpec(
+    name="rigid_body", doc="free rigid body on SO(3) against the elliptic-function momentum and closed-form attitude",
+    make=make, params=PARAMS, integrators=DEFAULT_INTEGRATORS,
+    converge_h=HStudy(t_end=10.0, h0=default_h0),
+    # --vary nodes: long steps (the body turns by about 0.8 rad per step), 20 of them
+    converge_nodes=NodesStudy(h=0.6, n_steps=20, nodes=(3, 16)),
+)
 
-
-# `--vary nodes`: long steps (the body turns by about 0.8 rad per step), 20 of them.
-CONVERGE_NODES = {"h": 0.6, "n_steps": 20, "nodes": "3:16"}
+__all__ = ["PARAMS", "SPEC", "EulerSolution", "attitude", "body_momentum", "euler_solution", "make"]

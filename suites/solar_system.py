@@ -23,14 +23,14 @@ out: the Moon as a body, asteroids, relativity).  All data come from ``reference
 from __future__ import annotations
 
 from functools import cache
-from types import SimpleNamespace
+from typing import NamedTuple
 
 import jax.numpy as jnp
 import numpy as np
 
 from integrators import HamiltonianProblem, LagrangianProblem
 from suites import metrics
-from suites.base import Param, Suite, load_reference
+from suites.base import NodesStudy, Param, SuiteSpec, TrajectorySuite, load_reference
 
 REFERENCE = "solar_system_de421"
 AU_KM = 149597870.6996262  # DE421's AU (MANIFEST units), checked on load
@@ -80,14 +80,22 @@ def n_body_problems(gm, name: str):
             LagrangianProblem(lagrangian, dim=3 * n, invariants=invariants, name=name))
 
 
+class _Model(NamedTuple):
+    groups: list[str]  # the bodies, each a group of DE421 bodies ("Sun + Mercury + ...")
+    members: list[list[int]]  # their indices in the DE421 extract
+    gm: np.ndarray
+    hamiltonian: HamiltonianProblem
+    lagrangian: LagrangianProblem
+
+
 @cache
-def _model(model: str):
+def n_body_model(model: str) -> _Model:
     data = reference_data()
     groups = data["manifest"]["models"][model]["bodies"]
     members = [[data["manifest"]["bodies"].index(b) for b in g.split(" + ")] for g in groups]
     gm = np.array([data["gm"][idx].sum() for idx in members])
     hamiltonian, lagrangian = n_body_problems(tuple(gm), f"solar_{model}")
-    return SimpleNamespace(groups=groups, members=members, gm=gm, hamiltonian=hamiltonian, lagrangian=lagrangian)
+    return _Model(groups, members, gm, hamiltonian, lagrangian)
 
 
 def _heliocentric(x):
@@ -107,15 +115,15 @@ def _sample(data, array, times):
     return out
 
 
-def _make(model: str, suite_name: str, h: float, n_steps: int, integrators: tuple, params: dict) -> Suite:
-    data, spec = reference_data(), _model(model)
-    n = len(spec.gm)
+def _make(model: str, suite_name: str, h: float, n_steps: int, integrators: tuple, params: dict) -> TrajectorySuite:
+    data, system = reference_data(), n_body_model(model)
+    n = len(system.gm)
     state0 = data[f"state0_{model}"]
-    q0, p0 = state0[:, :3].ravel(), (spec.gm[:, None] * state0[:, 3:]).ravel()
+    q0, p0 = state0[:, :3].ravel(), (system.gm[:, None] * state0[:, 3:]).ravel()
     de421 = np.stack([np.tensordot(data["gm"][idx], data["positions"][:, idx], axes=(0, 1)) / data["gm"][idx].sum()
-                      for idx in spec.members], axis=1)
+                      for idx in system.members], axis=1)
     truth = data[f"truth_{model}"]
-    bodies = [_key(g) for g in spec.groups]
+    bodies = [_key(g) for g in system.groups]
     planets = bodies[1:]
 
     def reference(times):
@@ -130,14 +138,14 @@ def _make(model: str, suite_name: str, h: float, n_steps: int, integrators: tupl
         integrator = np.linalg.norm(x - model_truth, axis=2)[:, 1:] * AU_KM
         model_err = np.linalg.norm(model_truth - ref, axis=2)[:, 1:] * AU_KM
         # barycentric view: each side about its own barycentre (the model's stays at the origin)
-        x_bary = x_raw - np.tensordot(spec.gm, x_raw, axes=(0, 1))[:, None] / spec.gm.sum()
+        x_bary = x_raw - np.tensordot(system.gm, x_raw, axes=(0, 1))[:, None] / system.gm.sum()
         ref_raw = _sample(data, de421, times)
-        ref_bary = ref_raw - np.tensordot(spec.gm, ref_raw, axes=(0, 1))[:, None] / spec.gm.sum()
+        ref_bary = ref_raw - np.tensordot(system.gm, ref_raw, axes=(0, 1))[:, None] / system.gm.sum()
         barycentric = np.linalg.norm(x_bary - ref_bary, axis=2) * AU_KM
         per_step = {
             **{f"{planet}_error_km": total[:, i] for i, planet in enumerate(planets)},
             **{f"{body}_barycentric_error_km": barycentric[:, i] for i, body in enumerate(bodies)},
-            **metrics.invariant_errors(spec.hamiltonian.invariants, jnp.asarray(q), jnp.asarray(p),
+            **metrics.invariant_errors(system.hamiltonian.invariants, jnp.asarray(q), jnp.asarray(p),
                                        relative={"energy", "angular_momentum"}),
         }
         summary = {}
@@ -163,12 +171,12 @@ def _make(model: str, suite_name: str, h: float, n_steps: int, integrators: tupl
         return pos, quat
 
     first = planets[0]
-    return Suite(
-        name=suite_name, params=params, problems=(spec.lagrangian, spec.hamiltonian), state0=(q0, p0), h=h,
+    return TrajectorySuite(
+        name=suite_name, params=params, problems=(system.lagrangian, system.hamiltonian), state0=(q0, p0), h=h,
         n_steps=n_steps, integrators=integrators, reference=reference,
         reference_provenance=f"JPL DE421 (PyPI de421, jplephem) and the {model} model's IAS15 truth (REBOUND), "
                              "reference_data/solar_system_de421.npz",
-        metrics=suite_metrics, metric_docs=metric_docs, info={"model": model, "bodies": spec.groups},
+        metrics=suite_metrics, metric_docs=metric_docs, info={"model": model, "bodies": system.groups},
         pose=pose, error_metric=f"final_{first}_integrator_error_km",
         # one 100-day step spans more than Mercury's orbit: the RK4 initial guess needs finer substeps, or
         # Newton may settle on a spurious solution (it did for spectral-legendre-25 with the default 8)
@@ -177,41 +185,31 @@ def _make(model: str, suite_name: str, h: float, n_steps: int, integrators: tupl
     )
 
 
-def _flag(name: str, value) -> bool:
-    if value not in (0, 1, 0.0, 1.0, True, False):
-        raise ValueError(f"`{name}` must be 0 or 1, got {value!r}.")
-    return bool(value)
-
-
-INNER_PARAMS = {"giants": Param(0.0, "1 adds Jupiter, Saturn, Uranus and Neptune as separate bodies (0 or 1)")}
-OUTER_PARAMS = {"pluto": Param(0.0, "1 adds Pluto (0 or 1)")}
+INNER_PARAMS = {"giants": Param(False, "adds Jupiter, Saturn, Uranus and Neptune as separate bodies", bool)}
+OUTER_PARAMS = {"pluto": Param(False, "adds Pluto", bool)}
 # h = 100 days exceeds Mercury's period (88 days): only the spectral VIs resolve it; Kahan-Li shows it.
 INNER_INTEGRATORS = ("spectral-cheb-25", "spectral-legendre-25", "kahan-li-8")
 OUTER_INTEGRATORS = ("spectral-cheb-25", "sprk-gauss-4", "kahan-li-8", "yoshida-4")
 
 
-def make_inner(giants: float = 0.0, h: float = 100.0, n_steps: int = 100) -> Suite:
-    """Sun + Mercury..Mars (``giants=1``: + Jupiter..Neptune), from DE421 at J2000."""
-    model = "inner_all" if _flag("giants", giants) else "inner"
-    return _make(model, "solar_inner", h, n_steps, INNER_INTEGRATORS, {"giants": float(giants)})
+def make_inner(giants: bool = False, h: float = 100.0, n_steps: int = 100) -> TrajectorySuite:
+    """Sun + Mercury..Mars (``giants``: + Jupiter..Neptune), from DE421 at J2000."""
+    return _make("inner_all" if giants else "inner", "solar_inner", h, n_steps, INNER_INTEGRATORS,
+                 {"giants": bool(giants)})
 
 
-def make_outer(pluto: float = 0.0, h: float = 1825.0, n_steps: int = 10) -> Suite:
-    """Sun with the inner planets + Jupiter..Neptune (``pluto=1``: + Pluto), from DE421 at J2000."""
-    model = "outer_pluto" if _flag("pluto", pluto) else "outer"
-    return _make(model, "solar_outer", h, n_steps, OUTER_INTEGRATORS, {"pluto": float(pluto)})
+def make_outer(pluto: bool = False, h: float = 1825.0, n_steps: int = 10) -> TrajectorySuite:
+    """Sun with the inner planets + Jupiter..Neptune (``pluto``: + Pluto), from DE421 at J2000."""
+    return _make("outer_pluto" if pluto else "outer", "solar_outer", h, n_steps, OUTER_INTEGRATORS,
+                 {"pluto": bool(pluto)})
 
 
-def _default_h0(order, **_params):
-    raise ValueError("solar-system suites have no `--vary h` study yet; use the Kepler suite for orders.")
+# No --vary h study: the orders are measured on Kepler.
+INNER = SuiteSpec(name="solar_inner", doc="Sun and the inner planets from DE421 at J2000, errors against DE421",
+                  make=make_inner, params=INNER_PARAMS, integrators=INNER_INTEGRATORS,
+                  converge_nodes=NodesStudy(h=100.0, n_steps=100, nodes=(4, 40)))
+OUTER = SuiteSpec(name="solar_outer", doc="Sun with the inner planets and the giants from DE421, errors against DE421",
+                  make=make_outer, params=OUTER_PARAMS, integrators=OUTER_INTEGRATORS,
+                  converge_nodes=NodesStudy(h=1825.0, n_steps=10, nodes=(4, 40)))
 
-
-INNER = SimpleNamespace(PARAMS=INNER_PARAMS, make=make_inner, DEFAULT_INTEGRATORS=INNER_INTEGRATORS,
-                        CONVERGE_H={"t_end": 100 * 100.0}, CONVERGE_NODES={"h": 100.0, "n_steps": 100,
-                                                                           "nodes": "4:40"},
-                        default_h0=_default_h0)
-OUTER = SimpleNamespace(PARAMS=OUTER_PARAMS, make=make_outer, DEFAULT_INTEGRATORS=OUTER_INTEGRATORS,
-                        CONVERGE_H={"t_end": 18250.0}, CONVERGE_NODES={"h": 1825.0, "n_steps": 10, "nodes": "4:40"},
-                        default_h0=_default_h0)
-
-__all__ = ["INNER", "OUTER", "make_inner", "make_outer", "n_body_problems", "reference_data"]
+__all__ = ["INNER", "OUTER", "make_inner", "make_outer", "n_body_model", "n_body_problems", "reference_data"]

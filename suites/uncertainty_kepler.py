@@ -23,13 +23,14 @@ import numpy as np
 
 from integrators import HamiltonianProblem
 from suites import kepler
-from suites.base import Param, Suite
+from suites.base import HStudy, Param, SuiteSpec, TrajectorySuite
 
 PARAMS = {
-    "samples": Param(32.0, "ensemble size (copies integrated as one state; implicit methods solve them jointly)"),
+    "samples": Param(32, "ensemble size (copies integrated as one state; implicit methods solve them jointly; >= 2)",
+                     int),
     "sigma_mu": Param(0.01, "standard deviation of GM about 1 (>= 0)"),
     "sigma_state": Param(0.01, "standard deviation of each initial position and velocity component (>= 0)"),
-    "seed": Param(0.0, "random seed of the ensemble"),
+    "seed": Param(0, "random seed of the ensemble", int),
 }
 METRIC_DOCS = {
     "final_max_position_error": "max over samples of |q_N - q_exact(t_N)| (the worst sample)",
@@ -42,7 +43,6 @@ METRIC_DOCS = {
 }
 # explicit methods: an implicit one solves all copies in one Newton system (sprk-gauss-2: 24 s here)
 DEFAULT_INTEGRATORS = ("stormer-verlet", "yoshida-6", "kahan-li-8", "rk4")
-CONVERGE_H = {"t_end": 10.0}
 
 
 def default_h0(order: int, **_params) -> float:
@@ -72,9 +72,9 @@ def kepler_ensemble(samples: int, sigma_mu: float, sigma_state: float, seed: int
     return q, v, mu
 
 
-def make(samples: float = PARAMS["samples"].default, sigma_mu: float = PARAMS["sigma_mu"].default,
-                sigma_state: float = PARAMS["sigma_state"].default, seed: float = PARAMS["seed"].default,
-                h: float = 0.05, n_steps: int = 400) -> Suite:
+def make(samples: int = PARAMS["samples"].default, sigma_mu: float = PARAMS["sigma_mu"].default,
+         sigma_state: float = PARAMS["sigma_state"].default, seed: int = PARAMS["seed"].default,
+         h: float = 0.05, n_steps: int = 400) -> TrajectorySuite:
     """Kepler (e = 0.6 about GM = 1) with uncertain GM and initial state, ``samples`` copies in one state."""
     if int(samples) != samples or samples < 2:
         raise ValueError(f"`samples` must be an integer >= 2, got {samples!r}.")
@@ -112,7 +112,7 @@ def make(samples: float = PARAMS["samples"].default, sigma_mu: float = PARAMS["s
         }
         return per_step, summary
 
-    return Suite(
+    return TrajectorySuite(
         name="uncertainty_kepler",
         params={"samples": n, "sigma_mu": float(sigma_mu), "sigma_state": float(sigma_state), "seed": int(seed)},
         problems=(problem,), state0=state0, h=h, n_steps=n_steps, integrators=DEFAULT_INTEGRATORS,
@@ -122,4 +122,8 @@ def make(samples: float = PARAMS["samples"].default, sigma_mu: float = PARAMS["s
     )
 
 
-__all__ = ["PARAMS", "augmented_kepler", "kepler_ensemble", "make"]
+SPEC = SuiteSpec(name="uncertainty_kepler", doc="Kepler ensemble with an uncertain GM carried as a state direction",
+                 make=make, params=PARAMS, integrators=DEFAULT_INTEGRATORS,
+                 converge_h=HStudy(t_end=10.0, h0=default_h0))
+
+__all__ = ["PARAMS", "SPEC", "augmented_kepler", "kepler_ensemble", "make"]

@@ -39,32 +39,31 @@ Cases (``case``), each with a reference independent of the integrators:
 
 from __future__ import annotations
 
-import contextlib
-import time
 from dataclasses import dataclass
 from functools import cache, partial
 
 import jax
 import jax.numpy as jnp
 import numpy as np
-from rich.console import Console
-from rich.progress import Progress
 
 import integrators
 from integrators import RigidBodyProblem, so3
 from suites import rigid_body
-from suites.base import Param, Suite, load_reference
+from suites.base import EnsembleSuite, Frame, HStudy, Param, SuiteSpec, load_reference
 from suites.uncertainty import matrix_fisher, so3_harmonic, sphere
 
 METHODS = ("pullback", "montecarlo")
 PARAMS = {
-    "band_limit": Param(32.0, "band-limit L of the density's Wigner-D expansion (integer >= 4)"),
-    "samples": Param(1.0e5, "Monte Carlo ensemble size M (integer >= 2)"),
+    "case": Param("B", "the case (module docstring): A known momentum, B Gaussian momentum, C 3D pendulum", str,
+                  ("A", "B", "C")),
+    "method": Param("pullback", "density reconstruction: grid pull-back (cases A, B) or Monte Carlo", str, METHODS),
+    "band_limit": Param(32, "band-limit L of the density's Wigner-D expansion (>= 4)", int),
+    "samples": Param(100_000, "Monte Carlo ensemble size M (>= 2)", int),
     "diffusion": Param(0.0, "attitude diffusion D in dp/dt = ... + D sum E_i^2 p (>= 0)"),
     "kde": Param(0.0, "heat-kernel smoothing D t applied to Monte Carlo coefficients (>= 0)"),
-    "nodes": Param(16.0, "Gauss-Hermite nodes per axis of the Pi_0 law for case B's pull-back (>= 2)"),
-    "frames": Param(4.0, "number of logged frames after t = 0 (steps must be a multiple)"),
-    "seed": Param(0.0, "random seed of the ensemble"),
+    "nodes": Param(16, "Gauss-Hermite nodes per axis of the Pi_0 law for case B's pull-back (>= 2)", int),
+    "frames": Param(4, "number of logged frames after t = 0 (steps must be a multiple; >= 1)", int),
+    "seed": Param(0, "random seed of the ensemble", int),
 }
 METRIC_DOCS = {
     "final_density_error": "||p_T - p_ref||_L2 / ||p_ref||_L2 on the band-limit (Parseval; cases A and B)",
@@ -74,7 +73,7 @@ METRIC_DOCS = {
     "volume_error": "|det D Phi_T - 1| of the integrator's flow map on T*SO(3) at (mode of MF(F_0), mean Pi_0)",
 }
 DEFAULT_INTEGRATORS = ("lgvi-cayley", "lgvi-exp", "rk4-so3")
-CONVERGE_H = {"t_end": 2.0}
+FRAME_METRICS = ("mass_error", "density_error", "mean_error", "axis_probability_error")
 AXIS_CAP = np.deg2rad(20.0)
 
 
@@ -98,11 +97,13 @@ def _pendulum_potential(mgrho):
 _MU = np.array([np.cos(1.1), 0.0, np.sin(1.1)])
 _J_FREE = np.diag([2.0, 1.0, 2.0 / 3.0])
 _J_C = np.diag([5.0, 4.0, 3.0])
+_C, _S = np.cos(2 * np.pi / 3), np.sin(2 * np.pi / 3)
 CASES = {
     "A": Case("A", _J_FREE, None, 5 * np.eye(3), _MU, np.zeros(3), 2.0, 0.1),
     "B": Case("B", _J_FREE, None, 5 * np.eye(3), _MU, np.full(3, 0.1), 2.0, 0.1),
     "C": Case("C", _J_C, 10 * 9.8 * np.array([0.0, 0.0, 1.0]),
-              4 * np.asarray(so3.exp(jnp.array([2 * np.pi / 3, 0.0, 0.0]))), np.zeros(3), np.diag(_J_C), 1.0, 0.01),
+              4 * np.array([[1.0, 0.0, 0.0], [0.0, _C, -_S], [0.0, _S, _C]]),  # 4 exp(2 pi / 3 e1^)
+              np.zeros(3), np.diag(_J_C), 1.0, 0.01),
 }
 
 
@@ -313,28 +314,36 @@ def frame_metrics(settings: Settings, t: float, flmn) -> dict:
     return out
 
 
-def frames(settings: Settings, method, h: float, n_steps: int, progress=None):
-    """Yield (step, t, flmn, R_samples or None, mean Pi) at t = 0 and after every n_steps / frames steps."""
-    c, prob, L = CASES[settings.case], problem(settings.case), settings.band_limit
-    per_frame = n_steps // settings.frames
+def density_frames(settings: Settings, method, h: float, n_steps: int):
+    """An iterator of (step, t, flmn, R_samples or None, mean Pi) at t = 0 and after every n_steps / frames
+    steps; the setting is checked (ValueError) before any work."""
+    if n_steps % settings.frames:
+        raise ValueError(f"`steps` ({n_steps}) must be a multiple of `frames` ({settings.frames}).")
     if settings.method == "montecarlo":
-        rng = np.random.default_rng(settings.seed)
-        R = matrix_fisher.sample(c.F0, settings.samples, rng)
-        Pi = c.Pi_mean + c.Pi_std * rng.standard_normal((settings.samples, 3))
-        keys = jax.random.split(jax.random.PRNGKey(settings.seed), settings.frames)
-        for j in range(settings.frames + 1):
-            if j:
-                R, Pi = advect(method, prob, R, Pi, h, per_frame, settings.diffusion, keys[j - 1])
-            flmn = so3_harmonic.coefficients_from_samples(R, L)
-            if settings.kde > 0:
-                flmn = so3_harmonic.heat(flmn, 1.0, settings.kde)
-            if progress:
-                progress(j, settings.frames + 1)
-            yield j * per_frame, j * per_frame * h, flmn, R, Pi.mean(axis=0)
-        return
-    if c.mgrho is not None:
+        return _monte_carlo_frames(settings, method, h, n_steps // settings.frames)
+    if CASES[settings.case].mgrho is not None:
         raise ValueError("the pull-back reconstruction needs Pi(t) independent of R (the free body, cases A and "
                          "B); case C's joint density on T*SO(3) is reconstructed by `montecarlo`.")
+    return _pullback_frames(settings, method, h, n_steps // settings.frames)
+
+
+def _monte_carlo_frames(settings: Settings, method, h: float, per_frame: int):
+    c, prob, L = CASES[settings.case], problem(settings.case), settings.band_limit
+    rng = np.random.default_rng(settings.seed)
+    R = matrix_fisher.sample(c.F0, settings.samples, rng)
+    Pi = c.Pi_mean + c.Pi_std * rng.standard_normal((settings.samples, 3))
+    keys = jax.random.split(jax.random.PRNGKey(settings.seed), settings.frames)
+    for j in range(settings.frames + 1):
+        if j:
+            R, Pi = advect(method, prob, R, Pi, h, per_frame, settings.diffusion, keys[j - 1])
+        flmn = so3_harmonic.coefficients_from_samples(R, L)
+        if settings.kde > 0:
+            flmn = so3_harmonic.heat(flmn, 1.0, settings.kde)
+        yield j * per_frame, j * per_frame * h, flmn, R, Pi.mean(axis=0)
+
+
+def _pullback_frames(settings: Settings, method, h: float, per_frame: int):
+    c, prob, L = CASES[settings.case], problem(settings.case), settings.band_limit
     nodes, weights = (c.Pi_mean[None], np.ones(1)) if settings.case == "A" else hermite_rule(settings.case,
                                                                                             settings.nodes)
     Q, Pi = np.broadcast_to(np.eye(3), (len(nodes), 3, 3)), nodes
@@ -343,8 +352,6 @@ def frames(settings: Settings, method, h: float, n_steps: int, progress=None):
             Q, Pi = advect(method, prob, Q, Pi, h, per_frame, what="the quadrature nodes")
         t = j * per_frame * h
         flmn = so3_harmonic.forward(pullback_on_grid(c.F0, Q, weights, L), L)
-        if progress:
-            progress(j, settings.frames + 1)
         yield j * per_frame, t, so3_harmonic.heat(flmn, settings.diffusion, t), None, weights @ Pi
 
 
@@ -368,84 +375,42 @@ def _mean_pose(q):
     return rigid_body.attitude_pose(R)
 
 
-def run(settings: Settings, suite: Suite, name: str, h=None, n_steps=None, options=None, log_dir=None,
-        log_every: int = 1):
-    """One integrator on the suite: the density's frames, their metrics, the log (MCAP + PNG of the spheres).
-    Never raises on a Newton failure (the row keeps the reason, as runner.run_one does)."""
-    from suites.log_mcap import RunLog
-    from suites.runner import Result, log_path
+def _frames(settings: Settings, method, h: float, n_steps: int):
+    """The suite's frames: each density frame with its metrics, its coloured sphere and (Monte Carlo) the
+    axis tips of the first samples; the mean attitude E[R] and mean Pi as the frame's state."""
+    densities = density_frames(settings, method, h, n_steps)
 
-    options = suite.options_for(name, options)
-    h = suite.h if h is None else float(h)
-    n_steps = suite.n_steps if n_steps is None else int(n_steps)
-    if n_steps % settings.frames:
-        raise ValueError(f"`steps` ({n_steps}) must be a multiple of `frames` ({settings.frames}).")
-    method = integrators.get(name, **options)
-    result = Result(name, options, h, n_steps)
-    names = ["mass_error", "density_error", "mean_error", "axis_probability_error"]
-    log = contextlib.nullcontext()
-    if log_dir is not None:
-        result.log_path = log_path(log_dir, suite, name, h)
-        log = RunLog(result.log_path, suite=suite.name, integrator=name,
-                     run={"params": suite.params, "options": options, "h": repr(h), "steps": str(n_steps),
-                          "reference": suite.reference_provenance},
-                     q_size=9, p_size=3, invariant_names=names, pose=_mean_pose, log_every=1,
-                     point_clouds=("sphere", "samples"))
-    per_step = {k: [] for k in names}
-    pictures, times = [], []
-    start = time.perf_counter()
-    # the log closes on any exit (an interrupt marks it so), after every finished frame has been written
-    with log, Progress(console=Console(stderr=True), transient=True) as bar:
-        task = bar.add_task(f"{name}: case {settings.case}, {settings.method}", total=settings.frames + 1)
-        try:
-            for step, t, flmn, R, Pi_mean in frames(settings, method, h, n_steps,
-                                                    progress=lambda j, total: bar.update(task, completed=j + 1)):
-                metrics = frame_metrics(settings, t, flmn)
-                for k in names:
-                    per_step[k].append(metrics[k])
-                rgb = sphere_colours(flmn)
-                pictures.append(rgb)
-                times.append(t)
-                if log_dir is not None:
-                    _log_frame(log, step, t, flmn, R, Pi_mean, metrics, rgb)
-        except integrators.ConvergenceError as exc:
-            result.error = str(exc)
-            if log_dir is not None:
-                log.finish(f"failed: {exc}")
-            return result
-        result.wall_time_s = time.perf_counter() - start
-        final = {k: float(v[-1]) for k, v in per_step.items()}
-        result.metrics = {
-            "final_density_error": final["density_error"], "final_mean_error": final["mean_error"],
-            "final_axis_probability_error": final["axis_probability_error"],
-            "final_mass_error": final["mass_error"],
-            "volume_error": flow_volume_error(method, settings.case, h, n_steps),
-        }
-        result.per_step = {k: np.array(v) for k, v in per_step.items()}
-        if log_dir is not None:
-            log.finish("ok", {k: (v if np.isfinite(v) else None) for k, v in result.metrics.items()})
-            sphere.write_png(result.log_path.with_name(result.log_path.stem + "-spheres.png"), pictures, times,
-                             f"{suite.name} case {settings.case}, {settings.method}, {name}, h = {h:g}")
-    return result
+    def frames():
+        for step, t, flmn, R, Pi_mean in densities:
+            points = {"sphere": (SPHERE.reshape(-1, 3), sphere_colours(flmn).reshape(-1, 3))}
+            if R is not None:
+                shown = R[:SAMPLES_SHOWN]
+                points["samples"] = (SAMPLE_RADIUS * np.concatenate([shown[:, :, i] for i in range(3)]),
+                                     np.repeat(_AXIS_RGB, len(shown), axis=0))
+            yield Frame(step, t, so3_harmonic.mean_rotation(flmn), Pi_mean, frame_metrics(settings, t, flmn),
+                        points)
+
+    return frames()
 
 
-def _log_frame(log, step, t, flmn, R, Pi_mean, metrics, rgb) -> None:
-    """One frame: E[R] and the mean Pi as the exact state (the projected mean as the pose), the metrics as
-    invariants, the coloured sphere and (Monte Carlo) the axis tips of the first samples."""
-    log.write_steps(np.array([step]), np.array([t]), so3_harmonic.mean_rotation(flmn)[None], Pi_mean[None],
-                    {k: np.array([v]) for k, v in metrics.items()})
-    log.write_points("sphere", t, SPHERE.reshape(-1, 3), rgb.reshape(-1, 3), step=step)
-    if R is not None:
-        shown = R[:SAMPLES_SHOWN]
-        log.write_points("samples", t, SAMPLE_RADIUS * np.concatenate([shown[:, :, i] for i in range(3)]),
-                         np.repeat(_AXIS_RGB, len(shown), axis=0), step=step)
+def _summary(settings: Settings, method, h: float, n_steps: int, frames: list[Frame]) -> dict:
+    final = frames[-1].metrics
+    return {"final_density_error": final["density_error"], "final_mean_error": final["mean_error"],
+            "final_axis_probability_error": final["axis_probability_error"], "final_mass_error": final["mass_error"],
+            "volume_error": flow_volume_error(method, settings.case, h, n_steps)}
 
 
-def make(case: str = "B", method: str = "pullback", band_limit: float = PARAMS["band_limit"].default,
-         samples: float = PARAMS["samples"].default, diffusion: float = PARAMS["diffusion"].default,
-         kde: float = PARAMS["kde"].default, nodes: float = PARAMS["nodes"].default,
-         frames: float = PARAMS["frames"].default, seed: float = PARAMS["seed"].default, h: float | None = None,
-         n_steps: int | None = None) -> Suite:
+def _picture(frames: list[Frame], path, title: str) -> None:
+    """A PNG row of the frames' spheres."""
+    sphere.write_png(path, [f.points["sphere"][1].reshape(*SPHERE.shape[:2], 3) for f in frames],
+                     [f.t for f in frames], title)
+
+
+def make(case: str = PARAMS["case"].default, method: str = PARAMS["method"].default,
+         band_limit: int = PARAMS["band_limit"].default, samples: int = PARAMS["samples"].default,
+         diffusion: float = PARAMS["diffusion"].default, kde: float = PARAMS["kde"].default,
+         nodes: int = PARAMS["nodes"].default, frames: int = PARAMS["frames"].default,
+         seed: int = PARAMS["seed"].default, h: float | None = None, n_steps: int | None = None) -> EnsembleSuite:
     """The suite for one case and reconstruction method (module docstring)."""
     if case not in CASES:
         raise ValueError(f"`case` must be one of {', '.join(CASES)}, got {case!r}.")
@@ -470,16 +435,13 @@ def make(case: str = "B", method: str = "pullback", band_limit: float = PARAMS["
                        "and one quadrature)",
                   "B": "reference_data/uncertainty_so3_B.npz (Gauss-Hermite over Pi_0, extended-precision GBS)",
                   "C": "reference_data/uncertainty_so3_C.npz (Monte Carlo, independent solver)"}[case]
-    return Suite(
-        name="uncertainty_so3", params=params, problems=(problem(case),), state0=(matrix_fisher.mode(c.F0), c.Pi_mean), h=h,
-        n_steps=n_steps, integrators=DEFAULT_INTEGRATORS,
-        reference=lambda times: [reference_coefficients(case, settings.band_limit, float(t), settings.diffusion)
-                                 for t in times],
-        reference_provenance=provenance,
-        metrics=lambda t, flmn: frame_metrics(settings, t, flmn), metric_docs=METRIC_DOCS,
+    return EnsembleSuite(
+        name="uncertainty_so3", params=params, problems=(problem(case),), h=h, n_steps=n_steps,
+        integrators=DEFAULT_INTEGRATORS, reference_provenance=provenance, metric_docs=METRIC_DOCS,
         error_metric="final_density_error" if case != "C" else "final_mean_error",
-        run=lambda suite, name, h=None, n_steps=None, options=None, log_dir=None, log_every=1: run(
-            settings, suite, name, h, n_steps, options, log_dir, log_every),
+        frames=partial(_frames, settings), n_frames=lambda n_steps: settings.frames + 1,
+        summary=partial(_summary, settings), frame_metrics=FRAME_METRICS, state_sizes=(9, 3), pose=_mean_pose,
+        point_clouds=("sphere", "samples"), picture=_picture,
     )
 
 
@@ -521,12 +483,13 @@ def levels(seed: int = 0) -> dict:
     for case in ("A", "B"):
         errors = {}
         for h in (0.1, 0.05, 0.025):
-            final = list(frames(Settings(case, "pullback", 32, 2, 0.0, 0.0, 12, 1, 0), lgvi, h, round(2 / h)))[-1]
+            final = list(density_frames(Settings(case, "pullback", 32, 2, 0.0, 0.0, 12, 1, 0), lgvi, h,
+                                        round(2 / h)))[-1]
             errors[h] = relative_l2(final[2], reference_coefficients(case, 32, 2.0))
         e = np.array(list(errors.values()))
         out["pullback"][case] = {"errors": errors, "orders": np.log2(e[:-1] / e[1:]).tolist()}
     for n in (6, 8, 10, 12):
-        final = list(frames(Settings("B", "pullback", 32, 2, 0.0, 0.0, n, 1, 0), rk4, 0.0125, 160))[-1]
+        final = list(density_frames(Settings("B", "pullback", 32, 2, 0.0, 0.0, n, 1, 0), rk4, 0.0125, 160))[-1]
         out["hermite_nodes_B"][n] = relative_l2(final[2], reference_coefficients("B", 32, 2.0))
     for case, c in CASES.items():
         out["volume_error"][case] = {name: flow_volume_error(integrators.get(name), case, c.h, round(c.T / c.h))
@@ -538,5 +501,9 @@ def default_h0(order: int, **_params) -> float:
     return 0.1
 
 
-__all__ = ["CASES", "PARAMS", "advect", "axis_probabilities", "flow_volume_error", "frames", "levels", "make",
-           "problem", "pullback_on_grid", "reference_coefficients", "relative_l2", "run"]
+SPEC = SuiteSpec(name="uncertainty_so3", doc="attitude densities on SO(3) advected by the group methods (cases A, B, C)",
+                 make=make, params=PARAMS, integrators=DEFAULT_INTEGRATORS,
+                 converge_h=HStudy(t_end=2.0, h0=default_h0))
+
+__all__ = ["CASES", "PARAMS", "SPEC", "advect", "axis_probabilities", "density_frames", "flow_volume_error", "levels",
+           "make", "problem", "pullback_on_grid", "reference_coefficients", "relative_l2"]

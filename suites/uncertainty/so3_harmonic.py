@@ -30,11 +30,19 @@ finufft's requested tolerance.
 from __future__ import annotations
 
 from functools import cache
+from importlib import import_module
 
-import finufft
 import numpy as np
-from s2fft.precompute_transforms import fourier_wigner
-from s2fft.precompute_transforms.construct import fourier_wigner_kernel
+
+
+def _library(name: str):
+    """s2fft's or finufft's module ``name``, imported on first use: importing them costs seconds (s2fft
+    builds JAX kernels), which nothing but these transforms should pay."""
+    try:
+        return import_module(name)
+    except ImportError as exc:
+        raise ImportError(f"SO(3) harmonic analysis needs s2fft and finufft ({exc}); "
+                          "pip install 's2fft>=1.5,<2' 'finufft>=2.5,<3'") from exc
 
 __all__ = [
     "NUFFT_TOLERANCE",
@@ -74,7 +82,7 @@ def _check_flmn(flmn) -> tuple[np.ndarray, int]:
 
 @cache
 def _kernel(L: int):
-    return fourier_wigner_kernel(L)
+    return _library("s2fft.precompute_transforms.construct").fourier_wigner_kernel(L)
 
 
 def euler_to_matrix(alpha, beta, gamma) -> np.ndarray:
@@ -124,13 +132,14 @@ def forward(f, L: int) -> np.ndarray:
     f = np.asarray(f, dtype=np.float64)
     if f.shape != (2 * L - 1, L, 2 * L - 1):
         raise ValueError(f"`f` must have the grid's shape {(2 * L - 1, L, 2 * L - 1)}, got {f.shape}.")
-    return fourier_wigner.forward_transform(f, L, L, _kernel(L), reality=True)
+    return _library("s2fft.precompute_transforms.fourier_wigner").forward_transform(f, L, L, _kernel(L), reality=True)
 
 
 def inverse(flmn) -> np.ndarray:
     """The real function sum (2l + 1) / (8 pi^2) f_lmn conj(D^l_mn) on the grid of flmn's band-limit."""
     flmn, L = _check_flmn(flmn)
-    return fourier_wigner.inverse_transform(flmn, L, L, _kernel(L), reality=True)
+    return _library("s2fft.precompute_transforms.fourier_wigner").inverse_transform(flmn, L, L, _kernel(L),
+                                                                                   reality=True)
 
 
 def _nufft_points(R):
@@ -150,7 +159,7 @@ def coefficients_from_samples(R, L: int, weights=None) -> np.ndarray:
         raise ValueError(f"`weights` must have shape ({len(R)},), got {w.shape}.")
     x, y, z = _nufft_points(R)
     n = 2 * L - 1
-    S = finufft.nufft3d1(x, y, z, w.astype(np.complex128), (n, n, n), eps=NUFFT_TOLERANCE, isign=-1)
+    S = _library("finufft").nufft3d1(x, y, z, w.astype(np.complex128), (n, n, n), eps=NUFFT_TOLERANCE, isign=-1)
     delta = _kernel(L)[0]  # delta[l, k, m]
     m = np.arange(-L + 1, L)
     phase = 1j ** ((m[:, None] - m[None, :]) % 4)  # [n, m]: i^(n - m)
@@ -171,7 +180,7 @@ def evaluate(flmn, R, eps: float = NUFFT_TOLERANCE) -> np.ndarray:
     scaled = flmn * ((2 * np.arange(L) + 1) / (8 * np.pi**2))[None, :, None]
     C = np.einsum("nlm,lkm,lkn->mkn", scaled, delta, delta, optimize=True) * phase[:, None, :]
     x, y, z = _nufft_points(R)
-    values = finufft.nufft3d2(x, y, z, np.ascontiguousarray(C), eps=eps, isign=1)
+    values = _library("finufft").nufft3d2(x, y, z, np.ascontiguousarray(C), eps=eps, isign=1)
     return values.real.reshape(R.shape[:-2])
 
 
