@@ -22,7 +22,7 @@ import numpy as np
 from jax import lax
 
 from integrators import so3
-from integrators.base import ConvergenceError, ExternalIntegrator, Integrator, StepInfo, Trajectory
+from integrators.base import ConvergenceError, ExternalIntegrator, Integrator, Trajectory
 from integrators.problems import RigidBodyProblem
 
 __all__ = [

@@ -23,7 +23,6 @@ from integrators.baselines import DOP853, RK4
 from integrators.galerkin import CONTROLS, QUADRATURES, GalerkinVI
 from integrators.hp_collocation import HPCollocation, HPLieCollocation, HPPositive
 from integrators.lie_group import LGVI, CayleyMap, ExpMap, SpectralLieVI
-from integrators.newton import NewtonSettings
 from integrators.sprk import SPRK, VerletComposition
 
 __all__ = ["FAMILIES", "REGISTRY", "Family", "describe", "family_of", "get"]

@@ -39,3 +39,16 @@ def _release_compiled():
 def kepler_suite():
     """Kepler at the seed's setting: e = 0.6, h = 2.0, 100 steps."""
     return kepler.make()
+
+
+def cli_error(capsys, argv) -> str:
+    """The one-line message of a geomint command that must refuse its input (exit code 2, nothing on stdout)."""
+    from suites.harness import cli
+
+    capsys.readouterr()
+    code = cli.main(list(argv))
+    captured = capsys.readouterr()
+    assert code == 2, (code, captured.err)
+    message = captured.err.strip()
+    assert message.startswith("geomint: ") and "\n" not in message and "Traceback" not in message, captured.err
+    return message

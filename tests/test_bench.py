@@ -1,5 +1,5 @@
-"""The benchmark gate, the github-action-benchmark export and the static dashboard (suites/bench.py,
-suites/dashboard.py), on synthetic pytest-benchmark files of the current and of the pre-schema layout."""
+"""The benchmark gate, the github-action-benchmark export and the static dashboard (suites/harness/bench.py,
+suites/harness/dashboard.py), on synthetic pytest-benchmark files of the current and of the pre-schema layout."""
 
 import copy
 import json
@@ -9,8 +9,9 @@ import subprocess
 from pathlib import Path
 
 import pytest
+from conftest import cli_error
 
-from suites import bench, cli, dashboard
+from suites.harness import bench, cli, dashboard
 
 
 def _bench_json(cases, datetime="2026-12-13T10:00:00", commit="abc1234", schema=True):
@@ -82,10 +83,10 @@ def test_cli_gate_exit_codes_and_bad_tolerance(tmp_path, capsys):
     assert cli.main(["gate", str(base), str(new)]) == 1
     assert "slower" in capsys.readouterr().out
     assert cli.main(["gate", str(base), str(new), "--time-tolerance", "150%"]) == 0
-    with pytest.raises(SystemExit, match="--time-tolerance must look like '10%'"):
-        cli.main(["gate", str(base), str(new), "--time-tolerance", "fast"])
-    with pytest.raises(SystemExit, match="not a pytest-benchmark JSON"):
-        cli.main(["gate", str(_write(tmp_path, "x.json", {"a": 1})), str(base)])
+    assert "--time-tolerance must look like '10%'" in cli_error(capsys, ["gate", str(base), str(new),
+                                                                          "--time-tolerance", "fast"])
+    assert "not a pytest-benchmark JSON" in cli_error(capsys, ["gate", str(_write(tmp_path, "x.json", {"a": 1})),
+                                                               str(base)])
 
 
 def test_export_gab_is_valid(tmp_path):

@@ -1,10 +1,13 @@
 """The geomint command: list, run and converge, their JSON interfaces and their errors."""
 
 import json
+import subprocess
+import sys
 
 import pytest
+from conftest import cli_error
 
-from suites import cli
+from suites.harness import cli
 
 
 @pytest.fixture(autouse=True)
@@ -86,7 +89,7 @@ def test_converge_h_json(capsys, tmp_path):
     [
         (["run", "nosuch"], "unknown suite 'nosuch'"),
         (["run", "kepler", "--integrator", "nosuch"], "unknown integrator 'nosuch'"),
-        (["run", "kepler", "--param", "ecc=0.5"], "suite has no parameter 'ecc'"),
+        (["run", "kepler", "--param", "ecc=0.5"], "suite 'kepler' has no parameter 'ecc'"),
         (["run", "kepler", "--param", "e"], "--param takes KEY=VALUE"),
         (["converge", "kepler", "--integrator", "rk4", "--vary", "nodes"], "needs a spectral family"),
         (["converge", "kepler", "--integrator", "spectral-cheb", "--vary", "nodes", "--nodes", "9"], "--nodes"),
@@ -94,7 +97,23 @@ def test_converge_h_json(capsys, tmp_path):
     ],
     ids=["suite", "integrator", "param-name", "param-form", "vary-nodes-family", "nodes-range", "halvings"],
 )
-def test_bad_arguments_exit_with_a_message(argv, message):
-    with pytest.raises(SystemExit) as info:
-        cli.main(argv)
-    assert message in str(info.value)
+def test_bad_arguments_exit_with_a_message(argv, message, capsys):
+    assert message in cli_error(capsys, argv)
+
+
+def test_help_needs_no_jax_and_list_starts_no_xla():
+    """`geomint --help` imports no JAX; listing every suite and integrator initialises no XLA backend and loads
+    neither s2fft nor finufft (only the SO(3) transforms need them)."""
+    code = ("import sys; from suites.harness import cli; from suites.harness.cli.listing import listing; "
+            "help_imports_jax = 'jax' in sys.modules; listing(); import jax._src.xla_bridge as xb; "
+            "print(help_imports_jax, xb.backends_are_initialized(), 's2fft' in sys.modules, 'finufft' in sys.modules)")
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, check=True)
+    assert done.stdout.split() == ["False", "False", "False", "False"], done.stdout
+
+
+def test_list_prints_typed_parameters(capsys):
+    code, out, _ = _run(capsys, "list", "--json")
+    assert code == 0
+    (so3,) = [s for s in json.loads(out)["suites"] if s["name"] == "uncertainty_so3"]
+    assert so3["params"]["samples"] == {"default": 100000, "doc": so3["params"]["samples"]["doc"], "type": "int"}
+    assert so3["params"]["case"]["choices"] == ["A", "B", "C"]

@@ -19,7 +19,8 @@ import integrators
 from integrators import integrate
 from integrators.galerkin import GalerkinVI
 from integrators.hp_collocation import HPCollocation, HPPositive
-from suites import kepler, metrics, runner
+from suites import kepler, metrics
+from suites.harness import runner
 
 STEPS = 100
 
@@ -78,7 +79,7 @@ def test_positive_order_trajectory_is_the_spectral_vi(kepler_suite):
 
 
 def _rate(family, counts):
-    study = runner.converge_nodes(kepler.make, {}, family, counts)
+    study = runner.converge_nodes(kepler.SPEC, {}, family, counts)
     return study.fit, [p["error"] for p in study.points]
 
 

@@ -16,7 +16,8 @@ import integrators
 from integrators import integrate, so3
 from integrators.hp_collocation import HPLieCollocation
 from integrators.lie_group import CayleyMap, ExpMap, SpectralLieVI
-from suites import metrics, pendulum3d, rigid_body, runner
+from suites import metrics, pendulum3d, rigid_body
+from suites.harness import runner
 
 
 @pytest.mark.parametrize("name", ["hp-lie-cayley-2", pytest.param("hp-lie-exp-2", marks=pytest.mark.slow)])
@@ -93,7 +94,7 @@ def test_s_nodes_with_s_plus_one_gauss_points_is_the_spectral_lie_vi(tau):
 def test_geometric_convergence_in_s_on_the_free_body(family):
     # semilog fit over the pre-plateau range (after the last error >= 0.1, before the first < 1e-12), as for
     # the spectral Lie group VI (tests/test_spectral_lie.py)
-    study = runner.converge_nodes(rigid_body.make, {}, family, range(1, 9), h=0.6, n_steps=20)
+    study = runner.converge_nodes(rigid_body.SPEC, {}, family, range(1, 9), h=0.6, n_steps=20)
     errors = [p["error"] for p in study.points]
     fit = metrics.fit_rate([p["nodes"] for p in study.points], errors, floor=1e-12)
     assert len(fit.used_points) >= 4 and fit.r2 >= 0.9 and fit.value > 0.3, (fit, errors)

@@ -140,11 +140,11 @@ def test_solve_ensemble_names_the_first_member_that_failed():
     # sprk-gauss-3 with four Newton iterations converges near apocentre but not through pericentre
     q, p = kepler.kepler_orbit(np.array([np.pi, np.pi, 0.0]), 0.6)
     method = integrators.get("sprk-gauss-3", max_iter=4)
-    (q_end, p_end), info = jax.jit(integrators.solve_ensemble, static_argnums=(0, 1, 4))(
+    (q_end, _), info = jax.jit(integrators.solve_ensemble, static_argnums=(0, 1, 4))(
         method, kepler.HAMILTONIAN, (q, p), 0.5, 1)
     assert list(np.asarray(info.converged)) == [True, True, False]
     with pytest.raises(ConvergenceError, match="member 2 \\(of 3, 1 failed\\)") as caught:
         info.check()
     assert caught.value.sample == 2
-    (q_one, p_one), _ = solve(method, kepler.HAMILTONIAN, (q[0], p[0]), 0.5, 1)
+    (q_one, _), _ = solve(method, kepler.HAMILTONIAN, (q[0], p[0]), 0.5, 1)
     np.testing.assert_array_equal(np.asarray(q_end[0]), np.asarray(q_one[-1]))

@@ -7,7 +7,8 @@ import pytest
 
 import integrators
 from integrators import RigidBodyProblem, integrate, so3
-from suites import metrics, rigid_body, runner
+from suites import metrics, rigid_body
+from suites.harness import runner
 
 GROUP_METHODS = ["lgvi-exp", "lgvi-cayley"]
 
@@ -89,7 +90,7 @@ def test_exp_and_cayley_give_the_same_trajectory():
 
 @pytest.mark.parametrize("name", GROUP_METHODS)
 def test_free_body_order_against_the_elliptic_reference(name):
-    study = runner.converge_h(rigid_body.make, {}, name, rigid_body.CONVERGE_H["t_end"], rigid_body.default_h0(2), 6)
+    study = runner.converge_h(rigid_body.SPEC, {}, name, rigid_body.default_h0(2), 6)
     assert abs(study.fit.value - 2) < 0.35, (study.fit, study.points)
 
 

@@ -10,11 +10,12 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import KEPLER_METHODS, one_per_family
+from conftest import KEPLER_METHODS, cli_error, one_per_family
 from mcap_ros2._dynamic import serialize_dynamic
 
 import integrators
-from suites import SUITES, cli, kepler, log_mcap, runner
+from suites import kepler
+from suites.harness import cli, log_mcap, runner
 
 ENCODERS = {name: serialize_dynamic(name, text)[name] for name, text in log_mcap.SCHEMAS.items()}
 
@@ -147,7 +148,7 @@ def test_exception_mid_run_leaves_a_readable_log(tmp_path, monkeypatch):
 
 
 def test_sigint_mid_run_leaves_a_readable_log(tmp_path):
-    argv = [sys.executable, "-m", "suites.cli", "run", "kepler", "--integrator", "stormer-verlet", "--h", "1e-4",
+    argv = [sys.executable, "-m", "suites.harness.cli", "run", "kepler", "--integrator", "stormer-verlet", "--h", "1e-4",
             "--steps", "20000000", "--log", str(tmp_path)]
     proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, cwd=Path(__file__).parents[1])
     deadline = time.monotonic() + 120
@@ -192,12 +193,10 @@ def _corrupt(kind, tmp_path, good: Path) -> Path:
     ("missing", "no such file"), ("truncated", "truncated or corrupt"), ("not-mcap", "not an MCAP file"),
     ("no-metadata", "no geomint.run metadata")])
 @pytest.mark.parametrize("command", ["inspect", "replay", "view"])
-def test_bad_files_give_a_one_line_error(kind, message, command, tmp_path, logged_run):
+def test_bad_files_give_a_one_line_error(kind, message, command, tmp_path, logged_run, capsys):
     path = _corrupt(kind, tmp_path, logged_run[1].log_path)
-    with pytest.raises(SystemExit) as info:
-        cli.main([command, str(path)])
-    text = str(info.value)
-    assert str(path) in text and message in text and "\n" not in text
+    text = cli_error(capsys, [command, str(path)])
+    assert str(path) in text and message in text
 
 
 @pytest.mark.parametrize("name", [pytest.param(n, marks=() if n in one_per_family(KEPLER_METHODS) else pytest.mark.slow)
@@ -207,7 +206,7 @@ def test_replay_is_bit_identical(name, tmp_path):
     h = 2.0 if name.startswith("spectral") else 0.1
     result = runner.run_one(suite, name, h, 50, log_dir=tmp_path)
     assert result.error is None
-    replay = runner.replay_log(result.log_path, SUITES)
+    replay = runner.replay_log(result.log_path)
     assert replay.identical and replay.max_abs_difference == 0.0 and replay.steps_compared == 51
 
 
@@ -306,3 +305,12 @@ def test_point_cloud_keys_are_checked(keys, tmp_path):
     with pytest.raises(ValueError, match="`point_clouds`"):
         log_mcap.RunLog(tmp_path / "p.mcap", suite="s", integrator="i", run={}, q_size=1, p_size=1,
                         invariant_names=["e"], point_clouds=keys)
+
+
+@pytest.mark.parametrize("log", ["kepler-stormer-verlet-v0.1-layout.mcap", "solar_outer-kahan-li-8-v0.1-layout.mcap"])
+def test_logs_written_before_the_harness_split_still_replay(log):
+    """Logs written by the first package layout (suites/cli.py, float-valued flags such as pluto=0.0) replay bit
+    for bit: the metadata (suite name, JSON params, options, h, steps) is all a replay needs."""
+    replay = runner.replay_log(Path(__file__).parent / "data" / log)
+    assert replay.identical and replay.steps_compared > 5
+    assert "99e477c" in replay.logged_by

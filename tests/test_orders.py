@@ -11,7 +11,8 @@ lower order than it claims fails here.
 import pytest
 
 import integrators
-from suites import kepler, runner
+from suites import kepler
+from suites.harness import runner
 
 CASES = {
     "stormer-verlet": 2,
@@ -46,6 +47,6 @@ DEFAULT = {"stormer-verlet", "yoshida-4", "kahan-li-8", "sprk-gauss-2", "sprk-ga
                                              for n, o in CASES.items()], ids=list(CASES))
 def test_fitted_order(name, order):
     assert integrators.get(name).order == order
-    study = runner.converge_h(kepler.make, {}, name, kepler.CONVERGE_H["t_end"], kepler.default_h0(order), 6)
+    study = runner.converge_h(kepler.SPEC, {}, name, kepler.default_h0(order), 6)
     assert len(study.fit.used_points) >= 3, study.points
     assert abs(study.fit.value - order) < 0.35, (study.fit, study.points)

@@ -8,7 +8,8 @@ import pytest
 
 import integrators
 from integrators import integrate, so3
-from suites import base, metrics, pendulum3d, runner
+from suites import base, metrics, pendulum3d
+from suites.harness import runner
 
 
 @pytest.mark.parametrize("name", ["pendulum3d_chaotic", "pendulum3d_regular"])
@@ -16,8 +17,9 @@ def test_reference_is_consistent(name):
     ref = base.load_reference(name)
     R, Pi = ref["R"], ref["Pi"]
     assert np.max(np.abs(np.einsum("kji,kjl->kil", R, R) - np.eye(3))) < 1e-14
-    energy = np.asarray(jax.vmap(pendulum3d.energy)(R, Pi))
-    vertical = np.asarray(jax.vmap(pendulum3d.vertical_momentum)(R, Pi))
+    invariants = dict(pendulum3d.PROBLEM.invariants)
+    energy = np.asarray(jax.vmap(invariants["energy"])(R, Pi))
+    vertical = np.asarray(jax.vmap(invariants["vertical_momentum"])(R, Pi))
     np.testing.assert_allclose(energy, energy[0], atol=1e-13)  # extended precision, rounded to float64
     np.testing.assert_allclose(vertical, vertical[0], atol=1e-13)
     if name == "pendulum3d_chaotic":
@@ -47,8 +49,7 @@ def test_reference_refuses_times_off_its_grid():
 
 @pytest.mark.parametrize("name", ["lgvi-exp", "lgvi-cayley"])
 def test_regular_orbit_order_two_against_the_reference(name):
-    study = runner.converge_h(pendulum3d.make_regular, {}, name, pendulum3d.CONVERGE_H["t_end"],
-                              pendulum3d.default_h0(2), 6)
+    study = runner.converge_h(pendulum3d.REGULAR, {}, name, pendulum3d.default_h0(2), 6)
     assert abs(study.fit.value - 2) < 0.35, (study.fit, study.points)
 
 

@@ -8,8 +8,9 @@ from scipy.integrate import solve_ivp
 
 import integrators
 from integrators import integrate
-from suites import cli, metrics, runner, solar_system
+from suites import metrics, solar_system
 from suites.base import REFERENCE_DIR
+from suites.harness import cli, runner
 
 # the generator lives with the data it writes, outside the packages
 _spec = importlib.util.spec_from_file_location("generate_solar_system", REFERENCE_DIR / "generate_solar_system.py")
@@ -28,8 +29,8 @@ def test_extract_round_trips_to_de421():
 
 
 def _dop853(model, stride=20):
-    data, spec = solar_system.reference_data(), solar_system._model(model)
-    gm, n = spec.gm, len(spec.gm)
+    data, system = solar_system.reference_data(), solar_system.n_body_model(model)
+    gm, n = system.gm, len(system.gm)
     state0, truth = data[f"state0_{model}"], data[f"truth_{model}"]
     times = data["times"][: len(truth)][::stride]
 
@@ -80,10 +81,10 @@ def test_outer_energy_bounded_over_a_hundred_thousand_years(name, h):
 
 
 def test_variants_and_bad_flags():
-    assert solar_system.make_inner(giants=1).state0[0].shape == (27,)
-    assert solar_system.make_outer(pluto=1).state0[0].shape == (18,)
-    with pytest.raises(ValueError, match="`giants` must be 0 or 1"):
-        solar_system.make_inner(giants=2)
+    assert solar_system.INNER.build({"giants": "true"}).state0[0].shape == (27,)
+    assert solar_system.OUTER.build({"pluto": 1}).state0[0].shape == (18,)
+    with pytest.raises(ValueError, match="parameter `giants`: 2 is not true or false"):
+        solar_system.INNER.build({"giants": 2})
 
 
 def test_times_off_the_extract_grid_are_refused():

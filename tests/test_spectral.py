@@ -14,7 +14,8 @@ import numpy as np
 import pytest
 
 import integrators
-from suites import kepler, metrics, runner
+from suites import kepler, metrics
+from suites.harness import runner
 
 
 def test_predicted_rho_for_the_seed_setting():
@@ -29,7 +30,7 @@ def _within_25_percent(measured, predicted):
 
 @pytest.mark.parametrize("family", ["spectral-legendre", pytest.param("spectral-cheb", marks=pytest.mark.slow)])
 def test_step_point_error_rate_over_every_n_from_4_to_64(family):
-    study = runner.converge_nodes(kepler.make, {"e": 0.6}, family, range(4, 65))
+    study = runner.converge_nodes(kepler.SPEC, {"e": 0.6}, family, range(4, 65))
     errors = np.array([p["error"] for p in study.points])
     ns = np.array([p["nodes"] for p in study.points])
     # the rule of the issue, spelled out: n_lo after the last E >= 0.1, n_hi the first E < 1e-8 after it

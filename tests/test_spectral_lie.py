@@ -11,29 +11,30 @@ import pytest
 import integrators
 from integrators import integrate, so3
 from integrators.integrate import clear_compiled
-from suites import metrics, pendulum3d, rigid_body, runner
+from suites import metrics, pendulum3d, rigid_body
+from suites.harness import runner
 
 H, STEPS = 0.6, 20
 
 
-def _rate(make, family, counts):
-    study = runner.converge_nodes(lambda **_: make(h=H, n_steps=STEPS), {}, family, counts)
+def _rate(spec, family, counts):
+    study = runner.converge_nodes(spec, {}, family, counts, h=H, n_steps=STEPS)
     ns = [p["nodes"] for p in study.points]
     errors = [p["error"] for p in study.points]
     return metrics.fit_rate(ns, errors, floor=1e-12), errors
 
 
-@pytest.mark.parametrize(("family", "make"), [
-    ("spectral-lie-cayley", pendulum3d.make_regular),
-    pytest.param("spectral-lie-exp", pendulum3d.make_regular, marks=pytest.mark.slow),
-    pytest.param("spectral-lie-cayley", rigid_body.make, marks=pytest.mark.slow),
-    pytest.param("spectral-lie-exp", rigid_body.make, marks=pytest.mark.slow),
+@pytest.mark.parametrize(("family", "spec"), [
+    ("spectral-lie-cayley", pendulum3d.REGULAR),
+    pytest.param("spectral-lie-exp", pendulum3d.REGULAR, marks=pytest.mark.slow),
+    pytest.param("spectral-lie-cayley", rigid_body.SPEC, marks=pytest.mark.slow),
+    pytest.param("spectral-lie-exp", rigid_body.SPEC, marks=pytest.mark.slow),
     # the chaotic default orbit turns by up to ~4 rad per step at h = 0.6: only the exp chart reaches past pi
-    pytest.param("spectral-lie-exp", pendulum3d.make, marks=pytest.mark.slow),
+    pytest.param("spectral-lie-exp", pendulum3d.SPEC, marks=pytest.mark.slow),
 ], ids=["cayley-pendulum-regular", "exp-pendulum-regular", "cayley-free-body", "exp-free-body",
         "exp-pendulum-default"])
-def test_geometric_convergence_in_n(family, make):
-    fit, errors = _rate(make, family, range(3, 12))
+def test_geometric_convergence_in_n(family, spec):
+    fit, errors = _rate(spec, family, range(3, 12))
     assert len(fit.used_points) >= 4, errors
     assert fit.r2 >= 0.9 and fit.value > 0.3, (fit, errors)  # at least 0.3 decades per node
 

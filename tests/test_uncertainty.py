@@ -5,10 +5,12 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from conftest import cli_error
 
 import integrators
 from integrators import integrate, solve
-from suites import runner, uncertainty_kepler
+from suites import uncertainty_kepler
+from suites.harness import runner
 from suites.uncertainty import liouville
 
 EDGES_Q, EDGES_P = np.linspace(-2.5, 2.5, 81), np.linspace(-2.0, 2.0, 81)
@@ -83,10 +85,9 @@ def test_bad_parameters(kwargs, message):
 
 
 def test_liouville_cli(tmp_path, capsys):
-    from suites import cli
+    from suites.harness import cli
 
     assert cli.main(["liouville", "--samples", "1e3,1e4", "--plot", str(tmp_path / "d.png"),
                      "--json", str(tmp_path / "d.json")]) == 0
     assert "L1 slope" in capsys.readouterr().out and (tmp_path / "d.png").stat().st_size > 10_000
-    with pytest.raises(SystemExit, match="--samples takes two or more sizes"):
-        cli.main(["liouville", "--samples", "1e3"])
+    assert "--samples takes two or more sizes" in cli_error(capsys, ["liouville", "--samples", "1e3"])

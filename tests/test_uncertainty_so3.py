@@ -5,13 +5,15 @@ import json
 
 import numpy as np
 import pytest
+from conftest import cli_error
 
 import integrators
 from integrators import so3
 from suites import rigid_body
 from suites import uncertainty_so3 as U
-from suites.cli import main
-from suites.log_mcap import inspect_log, read_run
+from suites.harness import runner
+from suites.harness.cli import main
+from suites.harness.log_mcap import inspect_log, read_run
 from suites.uncertainty import matrix_fisher, so3_harmonic, sphere
 
 LGVI = integrators.get("lgvi-cayley")
@@ -23,7 +25,7 @@ def settings(case, method="pullback", L=32, samples=2, diffusion=0.0, kde=0.0, n
 
 
 def final_coefficients(s: U.Settings, method, h):
-    return list(U.frames(s, method, h, round(U.CASES[s.case].T / h)))[-1]
+    return list(U.density_frames(s, method, h, round(U.CASES[s.case].T / h)))[-1]
 
 
 def test_reference_b_attitudes_match_the_closed_form():
@@ -173,7 +175,7 @@ def test_cap_probability_of_the_coefficients_matches_the_samples():
 
 def test_pullback_refuses_case_c():
     with pytest.raises(ValueError, match="montecarlo"):
-        list(U.frames(settings("C"), LGVI, 0.1, 10))
+        U.density_frames(settings("C"), LGVI, 0.1, 10)
 
 
 def test_bad_parameters():
@@ -187,11 +189,11 @@ def test_bad_parameters():
         U.make(diffusion=-1.0)
 
 
-def test_cli_run_logs_the_sphere_and_the_samples(tmp_path):
+def test_cli_run_logs_the_sphere_and_the_samples(tmp_path, capsys):
     out = tmp_path / "run.json"
-    rc = main(["run", "uncertainty_so3", "--case", "A", "--band-limit", "8", "--samples", "2000", "--method",
-               "montecarlo", "--integrator", "lgvi-cayley", "--param", "frames=1", "--log", str(tmp_path),
-               "--json", str(out)])
+    rc = main(["run", "uncertainty_so3", "--param", "case=A", "--param", "band_limit=8", "--param", "samples=2000",
+               "--param", "method=montecarlo", "--integrator", "lgvi-cayley", "--param", "frames=1", "--log",
+               str(tmp_path), "--json", str(out)])
     assert rc == 0
     row = json.loads(out.read_text())["results"][0]
     assert row["error"] is None and row["metrics"]["final_mass_error"] < 1e-14
@@ -203,11 +205,11 @@ def test_cli_run_logs_the_sphere_and_the_samples(tmp_path):
     t, xyz, rgb = record.point_clouds["samples"][-1]
     assert t == pytest.approx(2.0) and xyz.shape == (6000, 3) and rgb.shape == (6000, 3)
     assert np.allclose(np.linalg.norm(xyz, axis=1), U.SAMPLE_RADIUS, atol=1e-6)  # axis tips, float32
-    assert list(tmp_path.glob("*-spheres.png"))
-    # Rerun reads the sphere as coloured points (suites/viewer.py converts the log)
+    assert list(tmp_path.glob("*-picture.png"))
+    # Rerun reads the sphere as coloured points (suites/harness/viewer.py converts the log)
     import rerun as rr
 
-    from suites import viewer
+    from suites.harness import viewer
 
     rrd, _ = viewer.convert(row["log"], tmp_path / "so3.rrd")
     entity = "/uncertainty_so3/lgvi-cayley/sphere"
@@ -218,5 +220,16 @@ def test_cli_run_logs_the_sphere_and_the_samples(tmp_path):
                if c.is_valid]
     assert len(colours) == 2 and all(len(c) == len(U.SPHERE.reshape(-1, 3)) for c in colours)
     assert np.any(colours[-1] != 0xFFFFFFFF)  # not all white: the axis densities show
-    with pytest.raises(SystemExit, match="takes no --case"):
-        main(["run", "kepler", "--case", "A"])
+    assert "suite 'kepler' has no parameter 'case'" in cli_error(capsys, ["run", "kepler", "--param", "case=A"])
+    assert "parameter `case`: 'D' is not one of A, B, C" in cli_error(capsys, ["run", "uncertainty_so3", "--param",
+                                                                                "case=D"])
+
+
+def test_a_non_converging_ensemble_is_a_failed_row(tmp_path):
+    """One Newton correction cannot solve the LGVI's equation for a swinging pendulum (case C): the run keeps its
+    row with the reason, and its log says it failed after the frames it finished."""
+    suite = U.make(case="C", method="montecarlo", samples=200, band_limit=8, frames=2)
+    result = runner.run_one(suite, "lgvi-cayley", options={"max_iter": 1}, log_dir=tmp_path)
+    assert result.metrics == {} and "did not converge while advancing the samples" in result.error
+    record = read_run(result.log_path)
+    assert record.metadata["status"].startswith("failed") and list(record.steps) == [0]

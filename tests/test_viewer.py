@@ -20,7 +20,8 @@ import pytest
 
 rr = pytest.importorskip("rerun", reason="rerun-sdk (the 'viewer' extra) is not installed")
 
-from suites import kepler, runner, viewer
+from suites import kepler
+from suites.harness import runner, viewer
 
 ICD = Path("/usr/share/vulkan/icd.d/lvp_icd.x86_64.json")
 
@@ -77,7 +78,7 @@ CYAN = np.array([0, 255, 255], dtype=np.uint8)
 def points_logged(tmp_path_factory):
     """A small log with a coloured point cloud ``samples`` (5 points, then 300 cyan ones) and an uncoloured
     ``plain``."""
-    from suites import log_mcap
+    from suites.harness import log_mcap
 
     path = tmp_path_factory.mktemp("points") / "points.mcap"
     rng = np.random.default_rng(5)
@@ -135,7 +136,7 @@ def test_headless_viewer_draws_the_point_colours(points_logged, tmp_path):
 
 
 def test_view_rrd_writes_recording_and_blueprint(logged, tmp_path):
-    from suites import cli
+    from suites.harness import cli
 
     result, _, _ = logged
     out = tmp_path / "out.rrd"

@@ -16,7 +16,7 @@ import json
 import math
 from pathlib import Path
 
-from suites import bench
+from suites.harness import bench
 
 
 def _plt():

@@ -63,10 +63,10 @@ def heyoka_available() -> bool:
 def _simulation(method: str, h: float | None):
     import rebound
 
-    data, spec = solar_system.reference_data(), solar_system._model("outer")
+    data, system = solar_system.reference_data(), solar_system.n_body_model("outer")
     sim = rebound.Simulation()
     sim.G = 1.0
-    for gm, s in zip(spec.gm, data["state0_outer"]):
+    for gm, s in zip(system.gm, data["state0_outer"]):
         sim.add(m=gm, x=s[0], y=s[1], z=s[2], vx=s[3], vy=s[4], vz=s[5])
     if method == "whckl":  # WHFast with the lazy implementer's kernel and a 17th-order corrector
         sim.integrator = "whfast"
@@ -129,8 +129,8 @@ def run_heyoka(years: float, tol: float = 1e-15) -> Row:
     """heyoka's adaptive Taylor integrator on the same model (compile timed apart)."""
     import heyoka as hy
 
-    data, spec = solar_system.reference_data(), solar_system._model("outer")
-    n, masses = len(spec.gm), [float(m) for m in spec.gm]
+    data, system = solar_system.reference_data(), solar_system.n_body_model("outer")
+    n, masses = len(system.gm), [float(m) for m in system.gm]
     t0 = time.perf_counter()
     equations = hy.model.nbody(n, masses=masses, Gconst=1.0)
     ta = hy.taylor_adaptive(equations, data["state0_outer"].ravel().copy(), tol=tol, compact_mode=True)

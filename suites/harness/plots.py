@@ -1,6 +1,8 @@
-"""Convergence plots (matplotlib, PNG)."""
+"""Study plots (matplotlib, PNG): convergence curves, Liouville densities."""
 
 from __future__ import annotations
+
+from pathlib import Path
 
 import matplotlib
 
@@ -44,4 +46,19 @@ def convergence_plot(study, path) -> None:
     ax.legend(fontsize=8)
     fig.tight_layout()
     fig.savefig(path)
+    plt.close(fig)
+
+
+def liouville_plot(study: dict, path) -> None:
+    """The Liouville density and the largest Monte Carlo histogram side by side (geomint liouville --plot)."""
+    fig, axes = plt.subplots(1, 2, figsize=(10, 4), sharey=True)
+    for ax, key, title in zip(axes, ("liouville", "histogram"),
+                              ("Liouville: p_0(R Psi^n R x)", f"histogram of {study['rows'][-1]['samples']} samples")):
+        ax.imshow(study[key].T, origin="lower", extent=study["extent"], aspect="auto", cmap="viridis")
+        ax.set_title(title)
+        ax.set_xlabel("q")
+    axes[0].set_ylabel("p")
+    fig.tight_layout()
+    Path(path).parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
     plt.close(fig)

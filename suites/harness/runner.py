@@ -1,7 +1,13 @@
-"""Run suites: integrators x settings -> results, and convergence studies.
+"""Run suites: integrators x settings -> results and logs, convergence studies, replay.
 
-The JSON written by :func:`run_json` and :func:`converge_json` is a stable,
-documented interface (README, "JSON outputs"):
+The only place that makes results and logs.  :func:`prepare` resolves a suite, an integrator name and a
+setting into a :class:`Run` (the method, its problem, its options); :func:`run_one` integrates it (a
+trajectory suite) or iterates its frames (an ensemble suite), computes the metrics and writes the MCAP
+log as it goes.  The benchmark matrix times ``Run.integrate`` and evaluates with ``Run.evaluate``, the
+same pipeline.
+
+The JSON written by :func:`run_json` and :func:`Study.to_json` is a stable, documented interface (README,
+"JSON outputs"):
 
 run:      {"suite", "params", "results": [{"integrator", "options", "h", "steps",
            "metrics": {name: value}, "wall_time_s", "compile_time_s", "error", "log"}]}
@@ -9,8 +15,7 @@ converge: {"suite", "params", "integrator", "vary": "h" | "nodes",
            "points": [{"h", "nodes", "error", "wall_time_s"}],
            "fit": {"kind", "value", "r2", "expected", "used_points"}, "predicted_rho"}
 
-A run that raised (a Newton solve that did not converge) keeps its row, with
-the metrics it could not compute as null and the reason in "error".
+A run whose nonlinear solve did not converge keeps its row, with no metrics and the reason in "error".
 """
 
 from __future__ import annotations
@@ -18,6 +23,7 @@ from __future__ import annotations
 import contextlib
 import json
 import math
+import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from datetime import UTC, datetime
@@ -26,11 +32,12 @@ from pathlib import Path
 import numpy as np
 
 import integrators
+import suites
 from integrators import ConvergenceError
 from integrators.integrate import clear_compiled
 from suites import metrics as _metrics
-from suites.base import Suite
-from suites.log_mcap import RunLog
+from suites.base import EnsembleSuite, Suite, SuiteSpec
+from suites.harness.log_mcap import LogError, RunLog, read_run
 
 
 @dataclass
@@ -74,73 +81,153 @@ def log_path(log_dir, suite: Suite, name: str, h: float) -> Path:
     return path
 
 
-def _block_metrics(suite: Suite, times, q, p) -> dict:
-    """Per-step metrics of a block of states (invariant errors relative to the initial state)."""
-    q0, p0 = suite.state0
-    per_step, _ = suite.metrics(np.concatenate([[0.0], times]), np.concatenate([q0[None], q]),
-                                np.concatenate([p0[None], p]))
-    return {k: v[1:] for k, v in per_step.items()}
+@dataclass(frozen=True)
+class Run:
+    """One (suite, integrator, setting), resolved: what :func:`run_one` executes."""
+
+    suite: Suite
+    name: str
+    method: object
+    problem: object
+    options: dict
+    h: float
+    n_steps: int
+
+    def integrate(self, **segments) -> integrators.Trajectory:
+        """The trajectory of a trajectory suite (``segments``: integrate's segment_steps, on_segment)."""
+        return integrators.integrate(self.method, self.problem, self.suite.state0, self.h, self.n_steps, **segments)
+
+    def evaluate(self, traj: integrators.Trajectory) -> tuple[dict, dict]:
+        """(per_step, summary) of a trajectory, with the Newton cost."""
+        per_step, summary = self.suite.metrics(traj.times, traj.q, traj.p)
+        summary["newton_iterations_mean"] = float(traj.iterations.mean())
+        summary["newton_iterations_max"] = float(traj.iterations.max())
+        return per_step, summary
+
+    def block_metrics(self, times, q, p) -> dict:
+        """Per-step metrics of a block of states (invariant errors relative to the initial state)."""
+        q0, p0 = self.suite.state0
+        per_step, _ = self.suite.metrics(np.concatenate([[0.0], times]), np.concatenate([q0[None], q]),
+                                         np.concatenate([p0[None], p]))
+        return {k: v[1:] for k, v in per_step.items()}
+
+
+def prepare(suite: Suite, name: str, h: float | None = None, n_steps: int | None = None,
+            options: dict | None = None) -> Run:
+    """Resolve the integrator (with the suite's options for it) and its problem; errors before any work."""
+    options = suite.options_for(name, options)
+    method = integrators.get(name, **options)
+    h = suite.h if h is None else float(h)
+    n_steps = suite.n_steps if n_steps is None else int(n_steps)
+    return Run(suite, name, method, suite.problem_for(method), options, h, n_steps)
+
+
+def _open_log(run: Run, log_dir, log_every: int, *, q_size: int, p_size: int, invariant_names, pose,
+              n_bodies: int = 1, point_clouds=()) -> tuple[RunLog, Path]:
+    path = log_path(log_dir, run.suite, run.name, run.h)
+    metadata = {"params": run.suite.params, "options": run.options, "h": repr(run.h), "steps": str(run.n_steps),
+                "reference": run.suite.reference_provenance}
+    return RunLog(path, suite=run.suite.name, integrator=run.name, run=metadata, q_size=q_size, p_size=p_size,
+                  invariant_names=invariant_names, n_bodies=n_bodies, pose=pose, log_every=log_every,
+                  point_clouds=point_clouds), path
 
 
 def run_one(suite: Suite, name: str, h: float | None = None, n_steps: int | None = None,
-            options: dict | None = None, log_dir=None, log_every: int = 1) -> Result:
-    """Integrate ``suite`` with the registered integrator ``name``; never raises on non-convergence.
+            options: dict | None = None, log_dir=None, log_every: int = 1, progress: Callable | None = None) -> Result:
+    """Run ``suite`` with the registered integrator ``name``; never raises on non-convergence.
 
-    With ``log_dir`` the run is logged to a new MCAP there as it goes (see suites/log_mcap.py).
+    With ``log_dir`` the run is logged to a new MCAP there as it goes (suites/harness/log_mcap.py).
+    ``progress(done, total)`` is called as segments or frames finish.
     """
-    if suite.run is not None:
-        return suite.run(suite, name, h, n_steps, options, log_dir, log_every)
-    options = suite.options_for(name, options)
-    h = suite.h if h is None else h
-    n_steps = suite.n_steps if n_steps is None else n_steps
-    method = integrators.get(name, **options)
-    result = Result(name, options, float(h), int(n_steps))
-    problem = suite.problem_for(method)
-    if log_dir is None:
-        log = contextlib.nullcontext()
-    else:
+    run = prepare(suite, name, h, n_steps, options)
+    if isinstance(suite, EnsembleSuite):
+        return _run_ensemble(run, log_dir, progress)
+    return _run_trajectory(run, log_dir, log_every, progress)
+
+
+def _run_trajectory(run: Run, log_dir, log_every: int, progress) -> Result:
+    suite = run.suite
+    result = Result(run.name, run.options, run.h, run.n_steps)
+    log = contextlib.nullcontext()
+    if log_dir is not None:
         q0, p0 = (np.asarray(x) for x in suite.state0)
-        names = list(_block_metrics(suite, np.zeros(0), np.zeros((0, *q0.shape)), np.zeros((0, *p0.shape))))
-        result.log_path = log_path(log_dir, suite, name, h)
-        run = {"params": suite.params, "options": options, "h": repr(float(h)), "steps": str(n_steps),
-               "reference": suite.reference_provenance}
+        names = list(run.block_metrics(np.zeros(0), np.zeros((0, *q0.shape)), np.zeros((0, *p0.shape))))
         n_bodies = suite.pose(q0[None])[0].shape[1] if suite.pose else 1
-        log = RunLog(result.log_path, suite=suite.name, integrator=name, run=run, q_size=q0.size, p_size=p0.size,
-                     invariant_names=names, n_bodies=n_bodies, pose=suite.pose, log_every=log_every)
+        log, result.log_path = _open_log(run, log_dir, log_every, q_size=q0.size, p_size=p0.size,
+                                         invariant_names=names, pose=suite.pose, n_bodies=n_bodies)
 
     def on_segment(first, times, q, p):
-        log.write_steps(np.arange(first, first + len(times)), times, q, p, _block_metrics(suite, times, q, p))
+        if log_dir is not None:
+            log.write_steps(np.arange(first, first + len(times)), times, q, p, run.block_metrics(times, q, p))
+        if progress:
+            progress(first + len(times) - 1, run.n_steps)
 
+    segmented = log_dir is not None or progress is not None
     with log:
         try:
-            traj = integrators.integrate(method, problem, suite.state0, h, n_steps,
-                                         segment_steps=LOG_SEGMENT_STEPS if log_dir else None,
-                                         on_segment=on_segment if log_dir else None)
+            traj = run.integrate(segment_steps=LOG_SEGMENT_STEPS if segmented else None,
+                                 on_segment=on_segment if segmented else None)
         except ConvergenceError as exc:
             result.error = str(exc)
-            if log_dir:
+            if log_dir is not None:
                 log.finish(f"failed: {exc}")
             return result
-        per_step, summary = suite.metrics(traj.times, traj.q, traj.p)
-        summary["newton_iterations_mean"] = float(traj.iterations.mean())
-        summary["newton_iterations_max"] = float(traj.iterations.max())
-        if log_dir:
-            log.finish("ok", {k: _finite_or_none(v) for k, v in summary.items()})
-    result.metrics, result.per_step = summary, per_step
+        result.per_step, result.metrics = run.evaluate(traj)
+        if log_dir is not None:
+            log.finish("ok", {k: _finite_or_none(v) for k, v in result.metrics.items()})
     result.wall_time_s, result.compile_time_s = traj.wall_time_s, traj.compile_time_s
     result.trajectory = traj
     return result
 
 
+def _run_ensemble(run: Run, log_dir, progress) -> Result:
+    """The ensemble's frames, their metrics and the log (one record per frame, and its point clouds)."""
+    suite = run.suite
+    result = Result(run.name, run.options, run.h, run.n_steps)
+    frames = suite.frames(run.method, run.h, run.n_steps)  # checks the setting before any work
+    total = suite.n_frames(run.n_steps)
+    log = contextlib.nullcontext()
+    if log_dir is not None:
+        log, result.log_path = _open_log(run, log_dir, 1, q_size=suite.state_sizes[0], p_size=suite.state_sizes[1],
+                                         invariant_names=suite.frame_metrics, pose=suite.pose,
+                                         point_clouds=suite.point_clouds)
+    done, start = [], time.perf_counter()
+    # the log closes on any exit (an interrupt marks it so), after every finished frame has been written
+    with log:
+        try:
+            for frame in frames:
+                done.append(frame)
+                if log_dir is not None:
+                    log.write_steps(np.array([frame.step]), np.array([frame.t]), frame.q[None], frame.p[None],
+                                    {k: np.array([frame.metrics[k]]) for k in suite.frame_metrics})
+                    for key, (xyz, rgb) in frame.points.items():
+                        log.write_points(key, frame.t, xyz, rgb, step=frame.step)
+                if progress:
+                    progress(len(done), total)
+        except ConvergenceError as exc:
+            result.error = str(exc)
+            if log_dir is not None:
+                log.finish(f"failed: {exc}")
+            return result
+        result.wall_time_s = time.perf_counter() - start
+        result.metrics = suite.summary(run.method, run.h, run.n_steps, done)
+        result.per_step = {k: np.array([f.metrics[k] for f in done]) for k in suite.frame_metrics}
+        if log_dir is not None:
+            log.finish("ok", {k: _finite_or_none(v) for k, v in result.metrics.items()})
+    if log_dir is not None and suite.picture is not None:
+        suite.picture(done, result.log_path.with_name(result.log_path.stem + "-picture.png"),
+                      f"{suite.name} {suite.params}, {run.name}, h = {run.h:g}")
+    return result
+
+
 def run_suite(suite: Suite, names=None, h=None, n_steps=None, progress: Callable | None = None,
               log_dir=None, log_every: int = 1) -> list[Result]:
-    """Every integrator in ``names`` (default: the suite's set) on ``suite``; one log per run."""
-    names = list(names or suite.integrators)
+    """Every integrator in ``names`` (default: the suite's set) on ``suite``; one log per run.
+    ``progress(name, done, total)`` follows each run."""
     results = []
-    for i, name in enumerate(names):
-        if progress:
-            progress(i, len(names), name)
-        results.append(run_one(suite, name, h, n_steps, log_dir=log_dir, log_every=log_every))
+    for name in list(names or suite.integrators):
+        step = (lambda done, total, name=name: progress(name, done, total)) if progress else None
+        results.append(run_one(suite, name, h, n_steps, log_dir=log_dir, log_every=log_every, progress=step))
     return results
 
 
@@ -176,12 +263,22 @@ def _final_error(suite: Suite, name: str, h: float, n_steps: int, log_dir=None, 
     return result.metrics[suite.error_metric], result.wall_time_s
 
 
-def converge_h(make_suite: Callable, params: dict, name: str, t_end: float, h0: float, halvings: int,
+def converge_h(spec: SuiteSpec, params: dict, name: str, h0: float | None = None, halvings: int = 6,
                progress: Callable | None = None, log_dir=None, log_every: int = 1) -> Study:
-    """Fixed method, h = h0 / 2^k for k = 0..halvings, the suite's error metric at ``t_end``."""
+    """Fixed method, h = h0 / 2^k for k = 0..halvings over the spec's span, the suite's error metric at its end.
+
+    ``h0`` defaults to the spec's choice for the method's order."""
+    if spec.converge_h is None:
+        raise ValueError(f"suite {spec.name!r} has no `--vary h` study (its orders are measured on kepler).")
     if halvings < 5:
         raise ValueError(f"`halvings` must be >= 5 for an order fit, got {halvings}.")
-    suite = make_suite(**params)
+    order = integrators.get(name).order
+    if h0 is None:
+        if order is None:
+            raise ValueError(f"{name} has no established order to choose the first h from; pass h0 (--h0).")
+        h0 = spec.converge_h.h0(order, **params)
+    t_end = spec.converge_h.t_end
+    suite = spec.build(params)
     points = []
     for k in range(halvings + 1):
         n_steps = round(t_end / h0) * 2**k
@@ -191,17 +288,21 @@ def converge_h(make_suite: Callable, params: dict, name: str, t_end: float, h0: 
         err, wall = _final_error(suite, name, h, n_steps, log_dir, log_every)
         points.append({"h": h, "nodes": None, "error": err, "wall_time_s": wall})
     fit = _metrics.fit_order([p["h"] for p in points], [p["error"] for p in points])
-    return Study(suite, name, "h", points, fit, integrators.get(name).order, None)
+    return Study(suite, name, "h", points, fit, order, None)
 
 
-def converge_nodes(make_suite: Callable, params: dict, family: str, counts, progress: Callable | None = None,
+def converge_nodes(spec: SuiteSpec, params: dict, family: str, counts=None, progress: Callable | None = None,
                    h: float | None = None, n_steps: int | None = None, log_dir=None, log_every: int = 1) -> Study:
-    """Fixed h and steps (the suite's), every node count n in ``counts`` of a spectral family."""
+    """Fixed h and steps (default: the spec's nodes study), every node count n in ``counts`` of a spectral family."""
     fam = integrators.FAMILIES.get(family)
     if fam is None or not fam.varies_nodes:
         spectral = sorted(f for f, v in integrators.FAMILIES.items() if v.varies_nodes)
         raise ValueError(f"`--vary nodes` needs a spectral family, one of {spectral}; got {family!r}.")
-    suite = make_suite(**params) if h is None else make_suite(**params, h=h)
+    setting = spec.converge_nodes
+    h = setting.h if h is None else h
+    n_steps = setting.n_steps if n_steps is None else n_steps
+    counts = list(range(setting.nodes[0], setting.nodes[1] + 1) if counts is None else counts)
+    suite = spec.build(params) if h is None else spec.build(params, h=h)
     points = []
     for i, n in enumerate(counts):
         if progress:
@@ -222,25 +323,25 @@ class Replay:
     steps_compared: int
     max_abs_difference: float
     identical: bool
+    logged_by: str  # the geomint version and commit that wrote the log
 
 
-def replay_log(path, suites_by_name: dict) -> Replay:
+def replay_log(path) -> Replay:
     """Run a logged run again from its metadata and compare with its exact-state channel, bit for bit.
 
     An interrupted or failed run is re-run up to its last logged step.
     """
-    from suites.log_mcap import LogError, read_run
-
     record = read_run(path)
     meta = record.metadata
     try:
-        module = suites_by_name[meta["suite"]]
-        suite = module.make(**json.loads(meta["params"]))
+        spec = suites.spec(meta["suite"])
+        suite = spec.build(json.loads(meta["params"]))
         h, steps, options = float(meta["h"]), int(meta["steps"]), json.loads(meta["options"])
         name = meta["integrator"]
     except (KeyError, ValueError) as exc:
-        raise LogError(f"{path}: geomint.run metadata incomplete or unknown ({exc})") from None
-    if suite.run is not None:
+        message = exc.args[0] if exc.args else repr(exc)
+        raise LogError(f"{path}: geomint.run metadata incomplete or unknown ({message})") from None
+    if isinstance(suite, EnsembleSuite):
         raise LogError(f"{path}: this {meta['suite']} log holds an ensemble's density frames, not one trajectory; "
                        f"run it again with `geomint run {meta['suite']}` and the logged params")
     if len(record.steps) == 0:
@@ -254,4 +355,5 @@ def replay_log(path, suites_by_name: dict) -> Replay:
     p_new = result.trajectory.p[record.steps].reshape(k, -1)
     diff = max(float(np.max(np.abs(q_new - record.q))), float(np.max(np.abs(p_new - record.p))))
     identical = np.array_equal(q_new, record.q) and np.array_equal(p_new, record.p)
-    return Replay(Path(path), len(record.steps), diff, identical)
+    logged_by = f"geomint {meta.get('geomint_version', '?')} at commit {meta.get('git_commit') or '?'}"
+    return Replay(Path(path), len(record.steps), diff, identical, logged_by)

@@ -29,7 +29,7 @@ import subprocess
 import sys
 from pathlib import Path
 
-from suites.log_mcap import LogError, inspect_log
+from suites.harness.log_mcap import LogError, inspect_log
 
 __all__ = ["TIMELINE", "application_id", "convert", "make_blueprint", "rerun_executable", "viewer_env"]
 

@@ -13,7 +13,7 @@ from conftest import KEPLER_METHODS
 
 import integrators
 from integrators import integrate
-from suites import work_precision
+from suites.harness import work_precision
 
 # h at which each method resolves the e = 0.6 orbit (energy error <= 2e-2, tests/test_long_time.py)
 RESOLVING_H = {

@@ -12,7 +12,8 @@ import time
 
 import pytest
 
-from suites import kepler, log_mcap, runner
+from suites import kepler
+from suites.harness import log_mcap, runner
 
 
 def _logged_run(tmp_path, steps):

@@ -4,14 +4,14 @@
     pytest tests/benchmarks/test_solar_peers_bench.py --benchmark-enable -m slow  # 10^5 years
     geomint peers --years 1e5                                                     # the README's table
 
-One run of each setting of suites/peers.py; REBOUND and heyoka cases skip with the reason when the
+One run of each setting of suites/harness/peers.py; REBOUND and heyoka cases skip with the reason when the
 ``peers`` extra is not installed.
 """
 
 import numpy as np
 import pytest
 
-from suites import peers
+from suites.harness import peers
 
 YEARS = [1e4, pytest.param(1e5, marks=pytest.mark.slow)]
 

@@ -18,8 +18,9 @@ import numpy as np
 import pytest
 
 import integrators
-from suites import kepler, runner, uncertainty_kepler
+from suites import kepler, uncertainty_kepler
 from suites import uncertainty_so3 as U
+from suites.harness import runner
 from suites.uncertainty import liouville, matrix_fisher, so3_harmonic
 
 M = 100_000

@@ -1,0 +1,64 @@
+"""The ``geomint`` command, one module per command group, one error boundary here.
+
+    geomint list [--json]
+    geomint run SUITE [--integrator NAME ...] [--h H] [--steps N] [--param K=V ...] [--json PATH]
+    geomint converge SUITE --integrator NAME --vary {h,nodes} [--nodes A:B] [--h0 H] [--halvings K]
+                     [--param K=V ...] [--json PATH] [--plot PATH]
+        (run and converge also take --log DIR, --no-log, --log-every K)
+    geomint work-precision [--orbits N] [--json PATH]
+    geomint peers [--years Y] [--json PATH]
+    geomint liouville [--integrator NAME] [--samples 1e3,1e4,...] [--plot PATH] [--json PATH]
+    geomint so3-levels [--json PATH]
+    geomint bench [--quick] [--json PATH]
+    geomint dashboard BENCH.json [...] [--converge STUDY.json ...] --out DIR
+    geomint export-gab BENCH.json -o OUT.json
+    geomint gate BASE.json NEW.json [--time-tolerance 10%] [--accuracy-tolerance 2x]
+    geomint inspect LOG.mcap [--json]
+    geomint view LOG.mcap [--rrd OUT.rrd]
+    geomint replay LOG.mcap
+    geomint --no-compile-cache COMMAND ...   (or GEOMINT_NO_COMPILE_CACHE=1)
+
+Progress goes to stderr; tables to stdout; JSON files are written whole at the end (their schema is in
+suites/harness/runner.py and the README).  A bad input is one line on stderr and exit code 2.  JAX's
+persistent compilation cache is on in a per-user folder (suites/harness/cli/common.py), so a second
+run of the same methods skips most compilation.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from suites.harness.cli import benchmarks, listing, logs, runs, studies
+from suites.harness.cli.common import UsageError, enable_compile_cache, err
+from suites.harness.log_mcap import LogError
+
+COMMAND_GROUPS = (listing, runs, studies, benchmarks, logs)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="geomint", description="Benchmarks of geometric integrators.")
+    parser.add_argument("--no-compile-cache", action="store_true",
+                        help="do not use JAX's persistent compilation cache (also GEOMINT_NO_COMPILE_CACHE=1)")
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    for group in COMMAND_GROUPS:
+        group.register(sub)
+    return parser
+
+
+def main(argv=None) -> int:
+    args = build_parser().parse_args(argv)
+    if not args.no_compile_cache:
+        enable_compile_cache()
+    try:
+        return args.func(args)
+    except (UsageError, ValueError, TypeError, LogError) as exc:
+        print(f"geomint: {exc}", file=sys.stderr)  # one line, unwrapped
+        return 2
+    except KeyboardInterrupt:
+        err.print("interrupted")
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

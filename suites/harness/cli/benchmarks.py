@@ -1,0 +1,90 @@
+"""Benchmark dashboards and the regression gate: ``bench``, ``dashboard``, ``gate``, ``export-gab``."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+from rich.table import Table
+
+from suites.harness.cli.common import UsageError, err, fmt, out
+
+
+def register(sub) -> None:
+    p = sub.add_parser("bench", help="run the benchmark matrix through pytest-benchmark")
+    p.add_argument("--quick", action="store_true", help="the quick cases only (within 2 minutes on 2 cores)")
+    p.add_argument("--json", metavar="PATH", help="write pytest-benchmark's JSON there")
+    p.set_defaults(func=cmd_bench)
+
+    p = sub.add_parser("dashboard", help="a static HTML dashboard from benchmark JSON files")
+    p.add_argument("bench", nargs="+", metavar="BENCH.json")
+    p.add_argument("--converge", action="append", metavar="STUDY.json", help="a `geomint converge --json` file")
+    p.add_argument("--out", required=True, metavar="DIR")
+    p.set_defaults(func=cmd_dashboard)
+
+    p = sub.add_parser("export-gab", help="github-action-benchmark customSmallerIsBetter JSON (time and accuracy)")
+    p.add_argument("bench", metavar="BENCH.json")
+    p.add_argument("-o", "--output", required=True, metavar="OUT.json")
+    p.set_defaults(func=cmd_export_gab)
+
+    p = sub.add_parser("gate", help="exit 1 on a slower or less accurate case (or a NaN or missing one)")
+    p.add_argument("base", metavar="BASE.json")
+    p.add_argument("new", metavar="NEW.json")
+    p.add_argument("--time-tolerance", default="10%", help="allowed relative slow-down of the median (10%%)")
+    p.add_argument("--accuracy-tolerance", default="2x", help="allowed factor on each accuracy metric (2x)")
+    p.add_argument("--accuracy-floor", type=float, default=1e-13,
+                   help="metrics below this (round-off) count as equal to it (1e-13)")
+    p.set_defaults(func=cmd_gate)
+
+
+def cmd_bench(args) -> int:
+    matrix = Path(__file__).resolve().parents[3] / "tests" / "benchmarks" / "test_matrix_bench.py"
+    if not matrix.exists():
+        raise UsageError(f"{matrix} not found: `geomint bench` runs from a source checkout (pip install -e .)")
+    command = [sys.executable, "-m", "pytest", str(matrix), "--benchmark-enable", "-q", "-p", "no:cacheprovider",
+               "-m", "quick" if args.quick else ""]
+    if args.json:
+        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
+        command.append(f"--benchmark-json={args.json}")
+    return subprocess.call(command, cwd=matrix.parents[2])
+
+
+def cmd_dashboard(args) -> int:
+    from suites.harness import dashboard
+
+    page = dashboard.build(args.bench, args.out, args.converge or ())
+    err.print(f"wrote {page}")
+    return 0
+
+
+def cmd_export_gab(args) -> int:
+    from suites.harness import bench
+
+    entries = bench.export_gab(bench.load_run(args.bench))
+    bench.validate_gab(entries)
+    Path(args.output).parent.mkdir(parents=True, exist_ok=True)
+    Path(args.output).write_text(json.dumps(entries, indent=1) + "\n")
+    err.print(f"wrote {args.output}: {len(entries)} entries")
+    return 0
+
+
+def cmd_gate(args) -> int:
+    from suites.harness import bench
+
+    time_tol = bench.parse_tolerance(args.time_tolerance, "time")
+    acc_tol = bench.parse_tolerance(args.accuracy_tolerance, "accuracy")
+    base, new = bench.load_run(args.base), bench.load_run(args.new)
+    regressions = bench.gate(base, new, time_tol, acc_tol, args.accuracy_floor)
+    if not regressions:
+        out.print(f"gate: no regression in {len(base['cases'])} cases (time within {args.time_tolerance}, "
+                  f"accuracy within {args.accuracy_tolerance})")
+        return 0
+    table = Table(title=f"gate: {len(regressions)} regression(s) of {args.new} against {args.base}")
+    for col in ("case", "kind", "metric", "base", "new"):
+        table.add_column(col, justify="right")
+    for r in regressions:
+        table.add_row(r.case, r.kind, r.metric, fmt(r.base), fmt(r.new))
+    out.print(table)
+    return 1

@@ -1,0 +1,129 @@
+"""What the command groups share: consoles, the usage error, parent parsers, parameter parsing, output.
+
+Nothing here imports JAX: ``geomint --help`` and argument errors answer before it is loaded.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import sys
+from pathlib import Path
+
+from rich.console import Console
+
+# Tables are wide; when piped, rich would wrap them at 80 columns.
+out = Console(width=None if sys.stdout.isatty() else 160)
+err = Console(stderr=True)
+
+
+class UsageError(Exception):
+    """A command-line input that cannot be used; main prints its message and exits with 2."""
+
+
+def suite_spec(name: str):
+    import suites
+
+    try:
+        return suites.spec(name)
+    except KeyError as exc:
+        raise UsageError(exc.args[0]) from None
+
+
+def suite_params(spec, pairs) -> dict:
+    """``--param KEY=VALUE`` pairs as the suite's typed parameters."""
+    raw = {}
+    for pair in pairs or []:
+        key, sep, value = pair.partition("=")
+        if not sep:
+            raise UsageError(f"--param takes KEY=VALUE, got {pair!r}")
+        raw[key] = value
+    return spec.parse_params(raw)
+
+
+def check_integrator(name: str) -> None:
+    import integrators
+
+    try:
+        integrators.get(name)
+    except KeyError as exc:
+        raise UsageError(exc.args[0]) from None
+
+
+def fmt(x) -> str:
+    if x is None or (isinstance(x, float) and not math.isfinite(x)):
+        return "-"
+    return f"{x:.3e}" if isinstance(x, float) else str(x)
+
+
+def write_json(path: str, data: dict) -> None:
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(data, indent=2) + "\n")
+    err.print(f"wrote {path}")
+
+
+def print_progress(i: int, total: int, label: str) -> None:
+    err.print(f"[dim][{i + 1}/{total}] {label}[/dim]")
+
+
+def log_dir(args):
+    if args.log_every < 1:
+        raise UsageError(f"--log-every must be >= 1, got {args.log_every}")
+    return None if args.no_log else args.log
+
+
+def suite_parent() -> argparse.ArgumentParser:
+    """SUITE and --param, for the commands that run a suite."""
+    parent = argparse.ArgumentParser(add_help=False)
+    parent.add_argument("suite", help="a suite name (geomint list)")
+    parent.add_argument("--param", action="append", metavar="KEY=VALUE",
+                        help="a suite parameter, e.g. e=0.75 or case=C (geomint list shows them); repeatable")
+    return parent
+
+
+def log_parent() -> argparse.ArgumentParser:
+    parent = argparse.ArgumentParser(add_help=False)
+    parent.add_argument("--log", default="logs", metavar="DIR", help="folder for the MCAP logs, one per run "
+                                                                     "(default logs/)")
+    parent.add_argument("--no-log", action="store_true", help="write no log")
+    parent.add_argument("--log-every", type=int, default=1, metavar="K", help="log every K-th step (default 1)")
+    return parent
+
+
+def json_parent(what: str) -> argparse.ArgumentParser:
+    parent = argparse.ArgumentParser(add_help=False)
+    parent.add_argument("--json", metavar="PATH", help=f"write {what} as JSON")
+    return parent
+
+
+def compile_cache_dir() -> Path:
+    """$GEOMINT_CACHE_DIR, else $XDG_CACHE_HOME/geomint, else ~/.cache/geomint; JAX's cache is its jax/."""
+    base = os.environ.get("GEOMINT_CACHE_DIR")
+    if not base:
+        base = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "geomint"
+    return Path(base) / "jax"
+
+
+# Compiles shorter than this are not written (a few ms each; reading them back would cost about as much).
+CACHE_MIN_COMPILE_S = 0.05
+
+
+def enable_compile_cache() -> None:
+    """JAX's persistent compilation cache in :func:`compile_cache_dir`, unless GEOMINT_NO_COMPILE_CACHE is set
+    or JAX_COMPILATION_CACHE_DIR already names one.  Set through JAX's environment variables while JAX is
+    not imported yet (it reads them on import), through its config otherwise."""
+    if os.environ.get("GEOMINT_NO_COMPILE_CACHE") or os.environ.get("JAX_COMPILATION_CACHE_DIR"):
+        return
+    settings = {"jax_compilation_cache_dir": str(compile_cache_dir()),
+                "jax_persistent_cache_min_compile_time_secs": CACHE_MIN_COMPILE_S}
+    if "jax" in sys.modules:
+        import jax
+
+        for key, value in settings.items():
+            jax.config.update(key, value)
+    else:
+        for key, value in settings.items():
+            os.environ.setdefault(key.upper(), str(value))

@@ -1,0 +1,159 @@
+"""``geomint run`` and ``geomint converge``: a suite's results table, and convergence studies in h or nodes."""
+
+from __future__ import annotations
+
+from contextlib import contextmanager
+
+from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
+from rich.table import Table
+
+from suites.harness.cli.common import (
+    UsageError,
+    check_integrator,
+    err,
+    fmt,
+    json_parent,
+    log_dir,
+    log_parent,
+    out,
+    print_progress,
+    suite_params,
+    suite_parent,
+    suite_spec,
+    write_json,
+)
+
+_BODY_ERRORS = ("error", "integrator_error", "model_error")
+
+
+def register(sub) -> None:
+    suite, log = suite_parent(), log_parent()
+    p = sub.add_parser("run", parents=[suite, log, json_parent("the results")],
+                       help="run a suite and print a results table")
+    p.add_argument("--integrator", action="append", help="registered name; repeat for several (default: suite's set)")
+    p.add_argument("--h", type=float, help="step size (default: the suite's)")
+    p.add_argument("--steps", type=int, help="number of steps (default: the suite's)")
+    p.set_defaults(func=cmd_run)
+
+    p = sub.add_parser("converge", parents=[suite, log, json_parent("every point and the fit")],
+                       help="convergence study in h (order) or in nodes (geometric rate)")
+    p.add_argument("--integrator", required=True,
+                   help="registered name; for --vary nodes a spectral family such as spectral-legendre")
+    p.add_argument("--vary", choices=("h", "nodes"), required=True)
+    p.add_argument("--nodes", metavar="A:B", help="node counts for --vary nodes (default: the suite's, Kepler 4:64)")
+    p.add_argument("--h0", type=float, help="coarsest h for --vary h (default: by the method's order)")
+    p.add_argument("--halvings", type=int, default=6, help="halvings of h for --vary h (>= 5, default 6)")
+    p.add_argument("--h", type=float, help="step size for --vary nodes (default: the suite's nodes study)")
+    p.add_argument("--steps", type=int, help="number of steps for --vary nodes (default: the suite's)")
+    p.add_argument("--plot", metavar="PATH", help="write a PNG of the error curve and the predicted slope")
+    p.set_defaults(func=cmd_converge)
+
+
+@contextmanager
+def _progress_bars():
+    """progress(name, done, total) drawing one transient bar per integrator on stderr, with the time left."""
+    columns = (TextColumn("{task.description}"), BarColumn(), TextColumn("{task.completed}/{task.total}"),
+               TimeElapsedColumn(), TimeRemainingColumn())
+    with Progress(*columns, console=err, transient=True) as bars:
+        tasks = {}
+
+        def progress(name, done, total):
+            if name not in tasks:
+                tasks[name] = bars.add_task(name, total=total)
+            bars.update(tasks[name], completed=done, total=total)
+
+        yield progress
+
+
+def cmd_run(args) -> int:
+    from suites.harness import runner
+
+    spec = suite_spec(args.suite)
+    suite = spec.build(suite_params(spec, args.param))
+    for name in args.integrator or []:
+        check_integrator(name)
+    with _progress_bars() as progress:
+        results = runner.run_suite(suite, args.integrator, args.h, args.steps, progress=progress,
+                                   log_dir=log_dir(args), log_every=args.log_every)
+    bodies = [k[len("final_"):-len("_model_error_km")] for k in suite.metric_docs if k.endswith("_model_error_km")]
+    per_body = {f"final_{b}_{kind}_km" for b in bodies for kind in _BODY_ERRORS}
+    shown = [k for k in suite.metric_docs if k != "newton_iterations_max" and k not in per_body]
+    table = Table(title=f"{suite.name} {suite.params}  h = {args.h or suite.h}, steps = {args.steps or suite.n_steps}")
+    for col in ["integrator", *shown, "wall_time_s", "compile_time_s"]:
+        table.add_column(col, justify="right")
+    for r in results:
+        if r.error:
+            table.add_row(r.integrator, f"[red]failed: {r.error.split(':')[0]}[/red]", *[""] * (len(shown) + 1))
+            continue
+        table.add_row(r.integrator, *(fmt(r.metrics.get(k)) for k in shown), fmt(r.wall_time_s),
+                      fmt(r.compile_time_s))
+    out.print(table)
+    if bodies:
+        out.print(_body_table(suite, results, bodies))
+    out.print(f"reference: {suite.reference_provenance}")
+    for r in results:
+        if r.log_path:
+            out.print(f"log: {r.log_path}")
+    if args.json:
+        write_json(args.json, runner.run_json(suite, results))
+    return 0
+
+
+def _body_table(suite, results, bodies) -> Table:
+    """Per-body final errors (km): total vs the ephemeris = integrator error + model error (in norm)."""
+    table = Table(title=f"{suite.name}: final heliocentric errors (km) at t = {results[0].h * results[0].steps:g}")
+    for col in ("integrator", "body", "vs DE421", "integrator error (vs model truth)", "model error (truth vs DE421)"):
+        table.add_column(col, justify="right")
+    for r in results:
+        if r.error:
+            continue
+        for b in bodies:
+            table.add_row(r.integrator, b, *(fmt(r.metrics.get(f"final_{b}_{kind}_km")) for kind in _BODY_ERRORS))
+    return table
+
+
+def _parse_nodes(text: str) -> list[int]:
+    lo, sep, hi = text.partition(":")
+    try:
+        lo, hi = int(lo), int(hi)
+    except ValueError:
+        raise UsageError(f"--nodes takes A:B (integers), got {text!r}") from None
+    if not sep or lo < 1 or hi < lo:
+        raise UsageError(f"--nodes needs 1 <= A <= B, got {text!r}")
+    return list(range(lo, hi + 1))
+
+
+def cmd_converge(args) -> int:
+    from suites.harness import runner
+
+    spec = suite_spec(args.suite)
+    params = suite_params(spec, args.param)
+    if args.vary == "nodes":
+        study = runner.converge_nodes(spec, params, args.integrator, _parse_nodes(args.nodes) if args.nodes else None,
+                                      progress=print_progress, h=args.h, n_steps=args.steps, log_dir=log_dir(args),
+                                      log_every=args.log_every)
+    else:
+        check_integrator(args.integrator)
+        study = runner.converge_h(spec, params, args.integrator, args.h0, args.halvings, progress=print_progress,
+                                  log_dir=log_dir(args), log_every=args.log_every)
+    table = Table(title=f"{study.suite.name} {study.suite.params}: {study.integrator}, vary {study.vary}")
+    table.add_column("nodes" if study.vary == "nodes" else "h", justify="right")
+    table.add_column(study.suite.error_metric.replace("_", " "), justify="right")
+    table.add_column("wall_time_s", justify="right")
+    for p in study.points:
+        table.add_row(str(p["nodes"]) if study.vary == "nodes" else f"{p['h']:.5g}", fmt(p["error"]),
+                      fmt(p["wall_time_s"]))
+    out.print(table)
+    fit = study.fit
+    what = "rate (decades/node)" if fit.kind == "rate" else "order"
+    out.print(f"fitted {what}: {fit.value:.3f} (R^2 = {fit.r2:.4f}, {len(fit.used_points)} points); "
+              f"expected {fmt(study.expected) if fit.kind == 'rate' else study.expected}"
+              + (f"; predicted rho = {study.predicted_rho:.4f}" if study.predicted_rho else ""))
+    if args.json:
+        write_json(args.json, study.to_json())
+    if args.plot:
+        from suites.harness.plots import convergence_plot
+
+        convergence_plot(study, args.plot)
+        err.print(f"wrote {args.plot}")
+    return 0

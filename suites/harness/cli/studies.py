@@ -1,0 +1,119 @@
+"""Studies beyond one suite run: ``work-precision``, ``peers``, ``liouville``, ``so3-levels``."""
+
+from __future__ import annotations
+
+from rich.table import Table
+
+from suites.harness.cli.common import (
+    UsageError,
+    check_integrator,
+    err,
+    fmt,
+    json_parent,
+    out,
+    print_progress,
+    write_json,
+)
+
+
+def register(sub) -> None:
+    p = sub.add_parser("work-precision", parents=[json_parent("the rows")],
+                       help="Kepler over many orbits: geomint's fastest methods vs scipy DOP853")
+    p.add_argument("--orbits", type=int, default=1000, help="number of orbits (default 1000)")
+    p.set_defaults(func=cmd_work_precision)
+
+    p = sub.add_parser("peers", parents=[json_parent("the rows")],
+                       help="outer solar system: geomint's symplectic methods vs REBOUND and heyoka, one table")
+    p.add_argument("--years", type=float, default=1e5, help="span in years (default 1e5)")
+    p.set_defaults(func=cmd_peers)
+
+    p = sub.add_parser("liouville", parents=[json_parent("the study")],
+                       help="pendulum density by Liouville vs Monte Carlo histograms")
+    p.add_argument("--integrator", default="stormer-verlet", help="a symmetric method (default stormer-verlet)")
+    p.add_argument("--samples", default="1e3,1e4,1e5,1e6", help="Monte Carlo sizes (default 1e3,1e4,1e5,1e6)")
+    p.add_argument("--h", type=float, default=0.02)
+    p.add_argument("--steps", type=int, default=200)
+    p.add_argument("--plot", metavar="PATH", help="PNG of the two densities")
+    p.set_defaults(func=cmd_liouville)
+
+    p = sub.add_parser("so3-levels", parents=[json_parent("the levels")],
+                       help="SO(3) harmonic analysis and uncertainty_so3: the measured accuracy levels")
+    p.set_defaults(func=cmd_so3_levels)
+
+
+def cmd_work_precision(args) -> int:
+    from suites.harness.work_precision import work_precision
+
+    rows = work_precision(args.orbits, progress=print_progress)
+    table = Table(title=f"kepler e = 0.6, {args.orbits} orbits: final position error and wall time (warm)")
+    for col in ("method", "setting", "final error", "wall_time_s", "DOP853 time / geomint time at equal accuracy"):
+        table.add_column(col, justify="right")
+    for r in rows:
+        table.add_row(r.method, r.setting, fmt(r.final_error), fmt(r.wall_time_s),
+                      "-" if r.ratio is None else f"{r.ratio:.1f}x")
+    out.print(table)
+    if args.json:
+        write_json(args.json, {"orbits": args.orbits, "rows": [vars(r) for r in rows]})
+    return 0
+
+
+def cmd_peers(args) -> int:
+    from suites.harness import peers
+
+    if args.years <= peers.TRUTH_YEARS:
+        raise UsageError(f"--years must exceed {peers.TRUTH_YEARS:g} (the model-truth check time)")
+    if not peers.rebound_available():
+        out.print("[yellow]REBOUND is not installed (pip install -e '.[peers]'): geomint rows only, "
+                  "no model-truth errors[/yellow]")
+    rows = peers.peer_table(args.years, progress=print_progress)
+    table = Table(title=f"solar_outer over {args.years:g} years (warm wall time; compile apart)")
+    for col in ("package", "method", "h (days)", "wall time (s)", "compile (s)", "final rel. energy error",
+                "max position error at 1e3 yr vs IAS15 (km)"):
+        table.add_column(col, justify="right")
+    for r in rows:
+        table.add_row(r.package, r.method, fmt(r.h_days), fmt(r.wall_time_s), fmt(r.compile_time_s),
+                      fmt(r.final_rel_energy_error), fmt(r.position_error_km_1e3yr))
+    out.print(table)
+    if args.json:
+        write_json(args.json, peers.rows_json(rows))
+    return 0
+
+
+def cmd_liouville(args) -> int:
+    check_integrator(args.integrator)
+    try:
+        sizes = [int(float(m)) for m in args.samples.split(",")]
+    except ValueError:
+        sizes = []
+    if len(sizes) < 2 or min(sizes) < 10:
+        raise UsageError(f"--samples takes two or more sizes >= 10, e.g. 1e3,1e4,1e5; got {args.samples!r}")
+    from suites.uncertainty import liouville
+
+    study = liouville.liouville_study(args.integrator, sizes, args.h, args.steps)
+    table = Table(title=f"pendulum, {args.integrator}, h = {args.h}, T = {args.h * args.steps:g}: Monte Carlo "
+                        f"histogram vs the Liouville density (mass {study['mass']:.9f})")
+    for col in ("samples", "L1", "L2"):
+        table.add_column(col, justify="right")
+    for r in study["rows"]:
+        table.add_row(str(r["samples"]), fmt(r["l1"]), fmt(r["l2"]))
+    out.print(table)
+    out.print(f"L1 slope in log M: {study['l1_slope']:.3f} (Monte Carlo: -1/2)")
+    if args.plot:
+        from suites.harness.plots import liouville_plot
+
+        liouville_plot(study, args.plot)
+        err.print(f"wrote {args.plot}")
+    if args.json:
+        write_json(args.json, {k: v for k, v in study.items() if k not in ("liouville", "histogram")})
+    return 0
+
+
+def cmd_so3_levels(args) -> int:
+    from suites import uncertainty_so3
+
+    err.print("[dim]measuring (about a minute)[/dim]")
+    levels = uncertainty_so3.levels()
+    out.print_json(data=levels)
+    if args.json:
+        write_json(args.json, levels)
+    return 0
