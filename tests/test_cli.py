@@ -1,6 +1,7 @@
 """The geomint command: list, run and converge, their JSON interfaces and their errors."""
 
 import json
+import os
 import subprocess
 import sys
 
@@ -117,3 +118,17 @@ def test_list_prints_typed_parameters(capsys):
     (so3,) = [s for s in json.loads(out)["suites"] if s["name"] == "uncertainty_so3"]
     assert so3["params"]["samples"] == {"default": 100000, "doc": so3["params"]["samples"]["doc"], "type": "int"}
     assert so3["params"]["case"]["choices"] == ["A", "B", "C"]
+
+
+def test_the_persistent_compilation_cache_fills_and_can_be_turned_off(tmp_path):
+    """A run writes its compiled programs (those above the minimum compile time) to the per-user cache;
+    --no-compile-cache writes nothing."""
+    command = [sys.executable, "-m", "suites.harness.cli", "run", "kepler", "--integrator", "spectral-legendre-12",
+               "--steps", "2", "--no-log"]
+    for flag, cache in ((), tmp_path / "on"), (("--no-compile-cache",), tmp_path / "off"):
+        env = {k: v for k, v in os.environ.items() if not k.startswith(("JAX_", "GEOMINT_"))} | {
+            "GEOMINT_CACHE_DIR": str(cache)}
+        argv = [*command[:3], *flag, *command[3:]]
+        subprocess.run(argv, capture_output=True, text=True, timeout=300, check=True, env=env)
+    assert list((tmp_path / "on" / "jax").iterdir())
+    assert not (tmp_path / "off").exists()

@@ -78,3 +78,23 @@ def test_default_attitude_error_is_measured_up_to_t20():
     assert np.all(np.isfinite(per_step["attitude_error"]))
     angle0 = float(so3.geodesic_angle(traj.q[0], suite.reference(np.zeros(1))[0][0]))
     assert angle0 == 0.0
+
+
+def test_other_parameters_get_an_independent_run_time_reference():
+    """Away from the shipped data the reference is scipy's DOP853 on the quaternion form; at the regular orbit's
+    own data it must agree with the shipped extended-precision solve to DOP853's tolerance (1e-13) times the
+    regular orbit's mild error growth over t <= 50."""
+    shipped = pendulum3d.make_regular()
+    runtime = pendulum3d._DOP853Reference((0.13, 0.28, 0.17), 9.81 * np.array([0.0, 0.0, 0.3]),
+                                          np.array([0.3, 0.3, 0.0]) / np.sqrt(2.0), shipped.state0[1])
+    times = np.arange(0, 16001, 400) / 320  # t = 0, 1.25, ..., 50 on the shipped grid
+    (R_a, Pi_a), (R_b, Pi_b) = shipped.reference(times), runtime(times)
+    assert np.abs(R_a - R_b).max() < 1e-10 and np.abs(Pi_a - Pi_b).max() < 1e-10
+    other = pendulum3d.REGULAR.build({"rho3": "0.25", "Omega1": "0.4"})
+    assert other.reference_provenance.startswith("scipy DOP853") and other.params["rho3"] == 0.25
+    assert shipped.reference_provenance.startswith("reference_data/pendulum3d_regular.npz")
+    errors = []
+    for h in (0.01, 0.005):  # to t = 2: the LGVI's second order shows against the run-time reference
+        traj = integrate(integrators.get("lgvi-cayley"), other.problems[0], other.state0, h, round(2 / h))
+        errors.append(other.metrics(traj.times, traj.q, traj.p)[1]["final_attitude_error"])
+    assert abs(np.log2(errors[0] / errors[1]) - 2) < 0.1, errors

@@ -1,9 +1,12 @@
 """The registry: stable names, documented methods, declared traits."""
 
+import re
+
 import pytest
 
 import integrators
 from integrators.registry import FAMILIES, REGISTRY, describe
+from suites.base import Param
 
 
 @pytest.mark.parametrize("name", list(REGISTRY))
@@ -41,3 +44,25 @@ def test_options_reach_the_method():
 @pytest.mark.parametrize("family", list(FAMILIES))
 def test_family_docs(family):
     assert FAMILIES[family].doc
+
+
+@pytest.mark.parametrize(("param", "raw", "value"), [
+    (Param(32, "", int), "1e5", 100000), (Param(32, "", int), 7, 7), (Param(0.5, ""), "2.5", 2.5),
+    (Param(False, "", bool), "true", True), (Param(False, "", bool), "0", False), (Param(False, "", bool), 1.0, True),
+    (Param("B", "", str, ("A", "B")), "A", "A"),
+], ids=["int-from-float-text", "int", "float", "bool-text", "bool-digit", "bool-from-old-float", "choice"])
+def test_typed_parameters_parse(param, raw, value):
+    parsed = param.parse(raw, "x")
+    assert parsed == value and type(parsed) is type(value)
+
+
+@pytest.mark.parametrize(("param", "raw", "message"), [
+    (Param(32, "", int), "2.5", "parameter `x`: '2.5' is not an integer"),
+    (Param(0.5, ""), "nan", "parameter `x`: 'nan' is not a finite number"),
+    (Param(0.5, ""), True, "is not a finite number"),
+    (Param(False, "", bool), "maybe", "is not true or false"),
+    (Param("B", "", str, ("A", "B")), "C", "parameter `x`: 'C' is not one of A, B"),
+], ids=["int", "float-nan", "float-bool", "bool", "choice"])
+def test_bad_parameter_values_name_what_is_allowed(param, raw, message):
+    with pytest.raises(ValueError, match=re.escape(message)):
+        param.parse(raw, "x")
