@@ -45,20 +45,30 @@ import jax.numpy as jnp
 __all__ = [
     "cay",
     "cay_inv",
+    "components",
+    "cross3",
     "dcay_inv",
     "dcay_inv_matrix",
     "dcay_matrix",
     "dexp_inv",
     "dexp_inv_matrix",
     "dexp_matrix",
+    "dot3",
     "exp",
+    "exp_coefficients",
+    "from_components",
     "geodesic_angle",
     "hat",
+    "hat3",
     "is_rotation",
     "log",
+    "matmul3",
     "matrix_to_quat",
+    "matvec3",
     "orthogonality_error",
     "quat_to_matrix",
+    "rotation3",
+    "transpose3",
     "vee",
 ]
 
@@ -92,6 +102,10 @@ def _safe_sqrt(t2, small):
 # term's coefficient relative to the leading one (all < 0.04, see module docstring).
 _SIN_T_OVER_T = (1.0, -1 / 6, 1 / 120, -1 / 5040)  # sin t / t; next 1/9! = 2.8e-6
 _ONE_MINUS_COS_OVER_T2 = (1 / 2, -1 / 24, 1 / 720, -1 / 40320)  # (1 - cos t)/t^2; next 2/10! = 5.5e-7
+# a' = 2 d(sin t / t)/d(t^2) and b' = 2 d((1 - cos t)/t^2)/d(t^2) (``exp_coefficients``): the two
+# series above differentiated term by term (the x^4 terms 1/9! and 1/10! give the x^3 coefficients).
+_SIN_T_OVER_T_SLOPE = (-1 / 3, 1 / 30, -1 / 840, 1 / 45360)  # next -1/3991680, 7.5e-7 of the leading
+_ONE_MINUS_COS_OVER_T2_SLOPE = (-1 / 12, 1 / 180, -1 / 6720, 1 / 453600)  # next -1/47900160, 2.5e-7
 _T_MINUS_SIN_OVER_T3 = (1 / 6, -1 / 120, 1 / 5040, -1 / 362880)  # (t - sin t)/t^3; next 6/11! = 1.5e-7
 # (1 - (t/2) cot(t/2))/t^2, from x cot x = 1 - x^2/3 - x^4/45 - 2x^6/945 - x^8/4725 - 2x^10/93555 ...
 _DEXP_INV_D = (1 / 12, 1 / 720, 1 / 30240, 1 / 1209600)  # next (2/93555)/2^10 * 12 = 2.5e-7
@@ -133,15 +147,20 @@ def vee(W):
 
 
 def _exp_coefficients(w):
-    """(t^2, sin t / t, (1 - cos t)/t^2) for t = |w|, series below the threshold."""
+    """(t^2, small, safe t, sin t / t, (1 - cos t)/t^2) for t = |w|, series below the threshold."""
     t2 = w @ w
-    small = t2 < _series_threshold(w.dtype)
+    return (t2, *_rodrigues_coefficients(t2))
+
+
+def _rodrigues_coefficients(t2):
+    """(small, safe t, sin t / t, (1 - cos t)/t^2) from t^2, series below the threshold."""
+    small = t2 < _series_threshold(t2.dtype)
     t = _safe_sqrt(t2, small)
     a = jnp.where(small, _poly(t2, _SIN_T_OVER_T), jnp.sin(t) / t)
     # 1 - cos t = 2 sin^2(t/2) avoids the cancellation of 1 - cos t for small t.
     half_sinc = jnp.sin(t / 2) / (t / 2)
     b = jnp.where(small, _poly(t2, _ONE_MINUS_COS_OVER_T2), 0.5 * half_sinc**2)
-    return t2, small, t, a, b
+    return small, t, a, b
 
 
 def exp(w):
@@ -385,6 +404,99 @@ def matrix_to_quat(R):
     i = jnp.argmax(jnp.diagonal(M))
     q = M[:, i] / (2 * jnp.sqrt(M[i, i]))
     return jnp.where(q[0] < 0, -q, q)
+
+
+# ---------------------------------------------------------------------------
+# Component form: the 3x3 algebra as scalar expressions
+# ---------------------------------------------------------------------------
+#
+# A vector is the tuple of its 3 components, a matrix the tuple of its 3 rows; each entry is a scalar
+# array (under jax.vmap, one array over the ensemble) or, for constants such as an inertia, a Python
+# float.  Every product is then elementwise, so a vmapped kernel compiles to a few fused loops, where
+# (3,) and (3, 3) arrays give batched dot_generals and the transposes and copies around them.  Constant
+# entries that are exactly 0 are skipped (x + 0 * y = x, so the value is the same) to keep a diagonal
+# inertia's products to its diagonal.
+
+
+def components(x):
+    """A (3,) array as its 3 components, a (3, 3) array as its 3 rows of components."""
+    x = jnp.asarray(x)
+    if x.ndim == 1:
+        return x[0], x[1], x[2]
+    return tuple((x[i, 0], x[i, 1], x[i, 2]) for i in range(3))
+
+
+def from_components(c):
+    """Inverse of ``components``: the (3,) or (3, 3) array."""
+    if isinstance(c[0], tuple):
+        return jnp.stack([jnp.stack(row) for row in c])
+    return jnp.stack(c)
+
+
+def _is_zero(x) -> bool:
+    return isinstance(x, (int, float)) and x == 0
+
+
+def dot3(a, b):
+    """a . b, skipping constant zeros."""
+    terms = [x * y for x, y in zip(a, b) if not (_is_zero(x) or _is_zero(y))]
+    out = terms[0] if terms else 0.0
+    for term in terms[1:]:
+        out = out + term
+    return out
+
+
+def cross3(a, b):
+    """a x b (= hat(a) b)."""
+    return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
+
+
+def hat3(w):
+    """hat(w), with constant zeros on the diagonal."""
+    return ((0.0, -w[2], w[1]), (w[2], 0.0, -w[0]), (-w[1], w[0], 0.0))
+
+
+def transpose3(A):
+    return tuple(tuple(A[i][j] for i in range(3)) for j in range(3))
+
+
+def matvec3(A, x):
+    """A x."""
+    return tuple(dot3(row, x) for row in A)
+
+
+def matmul3(A, B):
+    """A B."""
+    columns = transpose3(B)
+    return tuple(tuple(dot3(row, col) for col in columns) for row in A)
+
+
+def rotation3(a, b, w):
+    """I + a hat(w) + b hat(w)^2 in components: exp(w) for a = sin t / t, b = (1 - cos t)/t^2, cay(w) for
+    a = 4 / (4 + t^2), b = a / 2 (t = |w|).  hat(w)^2 = w w^T - t^2 I, its diagonal written
+    -(w_j^2 + w_k^2) as ``hat(w) @ hat(w)`` computes it."""
+    w0, w1, w2 = w
+    return ((1 - b * (w1 * w1 + w2 * w2), b * (w0 * w1) - a * w2, b * (w0 * w2) + a * w1),
+            (b * (w0 * w1) + a * w2, 1 - b * (w0 * w0 + w2 * w2), b * (w1 * w2) - a * w0),
+            (b * (w0 * w2) - a * w1, b * (w1 * w2) + a * w0, 1 - b * (w0 * w0 + w1 * w1)))
+
+
+def exp_coefficients(t2):
+    """(a, b, a', b') for exp(w) = I + a W + b W^2 as functions of t2 = t^2 = |w|^2:
+
+        a = sin t / t,   b = (1 - cos t)/t^2,
+        a' = (1/t) da/dt = (cos t - a)/t^2,   b' = (1/t) db/dt = (a - 2 b)/t^2,
+
+    so that d a(|w|) / dw = a' w^T and likewise for b.  Series below the threshold (module docstring):
+    a' = 2 da/d(t^2) and b' = 2 db/d(t^2) term by term from the series of a and b.  Above it a' and b'
+    cancel, with relative error ~ eps / t^2, but they multiply terms of size t^2 (see integrators/
+    lie_group.py, ExpMap.lgvi_jacobian), so the error there stays ~ eps.
+    """
+    small, t, a, b = _rodrigues_coefficients(t2)
+    tt = t * t  # safe t (1 off the closed-form branch), so the untaken branch stays finite
+    da = jnp.where(small, _poly(t2, _SIN_T_OVER_T_SLOPE), (jnp.cos(t) - a) / tt)
+    db = jnp.where(small, _poly(t2, _ONE_MINUS_COS_OVER_T2_SLOPE), (a - 2 * b) / tt)
+    return a, b, da, db
 
 
 # ---------------------------------------------------------------------------
