@@ -141,12 +141,21 @@ class RigidBodyProblem:
     tr(J_d) I - J_d = J, enters the discrete Lagrangian of the LGVI.
     ``potential=None`` is the free rigid body.  ``invariants`` are named
     functions f(R, Pi) (scalars or vectors; errors are norms of differences).
+
+    ``analytic_moment``, optional, is M(R) of ``potential`` in closed form, used
+    by ``moment`` in place of autodiff (which stays the default and the oracle
+    it is tested against).  For the 3D pendulum, V(R) = -m g e3^T R rho has
+    dV/dR = -m g e3 rho^T, so with u = R^T e3 the formula above gives
+    hat(M) = -m g (rho u^T - u rho^T) = -m g hat(u x rho), i.e.
+    M = m g rho x (R^T e3): under ``jax.vmap`` a few elementwise products
+    instead of the gradient and two batched 3x3 matrix products.
     """
 
     inertia: tuple
     potential: Callable | None = None
     invariants: tuple[tuple[str, Callable], ...] = field(default=())
     name: str = "rigid_body"
+    analytic_moment: Callable | None = None
 
     def __post_init__(self):
         J = np.asarray(self.inertia, dtype=np.float64)
@@ -158,10 +167,17 @@ class RigidBodyProblem:
             raise ValueError(f"`inertia` must be positive definite, got eigenvalues {np.linalg.eigvalsh(J)}.")
         object.__setattr__(self, "inertia", tuple(map(tuple, J.tolist())))
         object.__setattr__(self, "invariants", _as_invariants(self.invariants))
+        if self.analytic_moment is not None and self.potential is None:
+            raise ValueError("`analytic_moment` is the moment of `potential`: give the potential too.")
 
     @property
     def J(self):
         return jnp.asarray(self.inertia)
+
+    @property
+    def inverse_inertia(self) -> tuple:
+        """J^-1 as nested tuples of floats: a constant of any compiled step."""
+        return tuple(map(tuple, np.linalg.inv(np.asarray(self.inertia)).tolist()))
 
     @property
     def J_d(self):
@@ -184,12 +200,14 @@ class RigidBodyProblem:
     def angular_velocity(self, Pi):
         """Omega = J^-1 Pi, with J^-1 a constant of the compiled step (a batched 3x3 solve per
         call halved the throughput of vmapped ensembles)."""
-        return jnp.asarray(np.linalg.inv(np.asarray(self.inertia))) @ Pi
+        return jnp.asarray(self.inverse_inertia) @ Pi
 
     def moment(self, R):
-        """M with hat(M) = (dV/dR)^T R - R^T dV/dR; zero for the free body."""
+        """M with hat(M) = (dV/dR)^T R - R^T dV/dR (``analytic_moment`` where given); zero for the free body."""
         if self.potential is None:
             return jnp.zeros(3, dtype=R.dtype)
+        if self.analytic_moment is not None:
+            return self.analytic_moment(R)
         dV = jax.grad(self.potential)(R)
         return so3.vee(dV.T @ R - R.T @ dV)
 
