@@ -16,6 +16,9 @@ adaptive solve (a ``lax.while_loop``) also stops at ``max_iter`` or on a non-fin
 member of an ensemble then does the same work, with no convergence test per iteration), and
 ``converged`` still says whether the last correction met the rule: a member that needed more is
 reported, never silently wrong.
+
+3x3 systems are solved by Cramer's rule.  In the component form (x a tuple of 3 scalar arrays, see
+:func:`newton_solve`) that is all scalar expressions, for kernels vmapped over large ensembles.
 """
 
 from __future__ import annotations
@@ -82,9 +85,45 @@ def _solve(factored, b):
     return jax.scipy.linalg.lu_solve(factored, b)
 
 
+def _cramer(A, b):
+    """:func:`_solve`'s Cramer's rule in the component form: A given as rows of scalars and b as 3
+    scalars, x_i = det(A with column i replaced by b) / det A, each determinant the triple product
+    c_0 . (c_1 x c_2) of its columns.  (The array form keeps its vector products, so that the
+    iterates of the methods that use it stay bit-identical.)"""
+    c0, c1, c2 = ((A[0][j], A[1][j], A[2][j]) for j in range(3))
+    det = _triple(c0, c1, c2)
+    return _triple(b, c1, c2) / det, _triple(c0, b, c2) / det, _triple(c0, c1, b) / det
+
+
+def _triple(u, v, w):
+    """u . (v x w)."""
+    return (u[0] * (v[1] * w[2] - v[2] * w[1]) + u[1] * (v[2] * w[0] - v[0] * w[2])
+            + u[2] * (v[0] * w[1] - v[1] * w[0]))
+
+
+def _max_abs(v):
+    out = jnp.abs(v[0])
+    for x in v[1:]:
+        out = jnp.maximum(out, jnp.abs(x))
+    return out
+
+
 def newton_solve(F, x0, settings: NewtonSettings = NewtonSettings(), jacobian=None) -> NewtonResult:
-    """Solve F(x) = 0 from x0; ``jacobian(x)`` is dF/dx as an (n, n) matrix of the flattened x and F."""
-    tol = settings.tol
+    """Solve F(x) = 0 from x0; ``jacobian(x)`` is dF/dx as an (n, n) matrix of the flattened x and F.
+
+    Component form: where x0 is a tuple of 3 scalar arrays (as in integrators/so3.py), F(x) is a tuple
+    of 3, ``jacobian(x)`` (then required) a tuple of 3 rows of 3, and each correction is Cramer's rule in
+    scalar expressions: under ``jax.vmap`` the whole iteration is elementwise on per-member arrays, with
+    no stacking, slicing or batched products.  The iterates are those of the array form, to round-off.
+    """
+    if isinstance(x0, tuple):
+        if len(x0) != 3 or jacobian is None:
+            raise ValueError("the component form takes 3 components and a `jacobian`.")
+        correct, residual_norm = _component_form(F, x0, settings, jacobian)
+        x, it, done, finite = _iterate(correct, x0, settings)
+        residual = residual_norm(x)
+        return NewtonResult(x, it, residual, done & finite & jnp.isfinite(residual))
+
     shape = jnp.shape(x0)
     x0 = jnp.ravel(jnp.asarray(x0))
 
@@ -100,29 +139,50 @@ def newton_solve(F, x0, settings: NewtonSettings = NewtonSettings(), jacobian=No
     fixed = _factor(flat_J(x0)) if simplified else None
 
     def correct(x):
-        """One correction: the new iterate, whether it met the stopping rule, and whether it is finite."""
         dx = _solve(fixed if simplified else _factor(flat_J(x)), flat_F(x))
-        x_new = x - dx
-        size = jnp.max(jnp.abs(dx))
-        return x_new, size <= tol * (1.0 + jnp.max(jnp.abs(x_new))), jnp.isfinite(size)
+        return _accept(x - dx, jnp.max(jnp.abs(dx)), jnp.max(jnp.abs(x - dx)), settings.tol)
 
-    if settings.fixed_iterations is not None:
-        def body(_, carry):
-            x, _, _ = carry
-            return correct(x)
-
-        x, done, finite = lax.fori_loop(0, settings.fixed_iterations, body, (x0, jnp.bool_(False), jnp.bool_(True)))
-        it = jnp.int32(settings.fixed_iterations)
-    else:
-        def cond(carry):
-            _, it, done, finite = carry
-            return (it < settings.max_iter) & ~done & finite
-
-        def body(carry):
-            x, it, _, _ = carry
-            x, done, finite = correct(x)
-            return x, it + 1, done, finite
-
-        x, it, done, finite = lax.while_loop(cond, body, (x0, jnp.int32(0), jnp.bool_(False), jnp.bool_(True)))
+    x, it, done, finite = _iterate(correct, x0, settings)
     residual = jnp.max(jnp.abs(flat_F(x))) if x.size else jnp.float64(0.0)
     return NewtonResult(jnp.reshape(x, shape), it, residual, done & finite & jnp.isfinite(residual))
+
+
+def _component_form(F, x0, settings, jacobian):
+    """``correct`` and the residual norm of the component form (see :func:`newton_solve`)."""
+    fixed = jacobian(x0) if settings.jacobian == "simplified" else None
+
+    def correct(x):
+        dx = _cramer(jacobian(x) if fixed is None else fixed, F(x))
+        x_new = tuple(a - d for a, d in zip(x, dx))
+        # The size of the step taken, x_new - x (dx to within an ulp of x): dx itself then is not
+        # needed past x_new, so under vmap it is not stored apart from x_new.
+        return _accept(x_new, _max_abs(tuple(a - b for a, b in zip(x_new, x))), _max_abs(x_new), settings.tol)
+
+    return correct, lambda x: _max_abs(F(x))
+
+
+def _accept(x_new, size, x_size, tol):
+    """One correction's outcome: the new iterate, whether it met the stopping rule, whether it is finite."""
+    return x_new, size <= tol * (1.0 + x_size), jnp.isfinite(size)
+
+
+def _iterate(correct, x0, settings):
+    """Corrections from x0: (x, iterations, last one met the stopping rule, last one finite).
+
+    With ``fixed_iterations = k`` the first k - 1 corrections run in a ``fori_loop`` that carries x
+    alone (their tests are dead code), and the k-th is tested: the result is that of k tested ones."""
+    if settings.fixed_iterations is not None:
+        x = lax.fori_loop(0, settings.fixed_iterations - 1, lambda _, x: correct(x)[0], x0)
+        x, done, finite = correct(x)
+        return x, jnp.int32(settings.fixed_iterations), done, finite
+
+    def cond(carry):
+        _, it, done, finite = carry
+        return (it < settings.max_iter) & ~done & finite
+
+    def body(carry):
+        x, it, _, _ = carry
+        x, done, finite = correct(x)
+        return x, it + 1, done, finite
+
+    return lax.while_loop(cond, body, (x0, jnp.int32(0), jnp.bool_(False), jnp.bool_(True)))
