@@ -28,17 +28,44 @@ missing F_k^T in (3) breaks the energy behaviour on the 3D pendulum, which
 tests/test_lie_group.py checks.
 
 Equation (1) is solved for F_k by Newton in the coordinates f of the chosen
-map, F_k = tau(f): ``ExpMap`` (Rodrigues, where (1) reads
-h Pi + (h^2/2) M = (sin|f|/|f|) J f + ((1 - cos|f|)/|f|^2) f x J f) or
-``CayleyMap`` (rational: no trigonometric functions).  Both parametrize the
-same F_k, so both give the same trajectory; they differ in cost.  The map is
-exactly symplectic and keeps R in SO(3) to round-off since F_k is a product
-of rotations, order 2.
+map, F_k = tau(f): ``ExpMap`` (Rodrigues) or ``CayleyMap`` (rational: no
+trigonometric functions).  Both parametrize the same F_k, so both give the
+same trajectory; they differ in cost.  The map is exactly symplectic and
+keeps R in SO(3) to round-off since F_k is a product of rotations, order 2.
+
+**Equation (1) in the coordinates f** (the structured step).  Both maps are
+F = I + a W + b W^2 with W = hat(f), t = |f|, a and b functions of t.  For
+symmetric A, vee(W A + A W) = (tr(A) I - A) f, and W^2 = f f^T - t^2 I gives
+W^2 J_d - J_d W^2 = f (J_d f)^T - (J_d f) f^T = hat((J_d f) x f); with
+tr(J_d) I - J_d = J and (J_d f) x f = f x J f,
+
+    vee(F J_d - J_d F^T) = a J f + b f x J f,   so (1) is
+    r(f) = a J f + b f x J f - mu = 0,   mu = h Pi_k + (h^2/2) M_k.         (4)
+
+- exp: a = sin t / t, b = (1 - cos t)/t^2 (Rodrigues).  With the slopes
+  a' = (1/t) da/dt, b' = (1/t) db/dt (d a(|f|)/df = a' f^T; so3.exp_coefficients)
+  and d(f x J f)/df = f^ J - (J f)^,
+
+      dr/df = a J + b (f^ J - (J f)^) + (a' J f + b' f x J f) f^T.
+
+- Cayley: a = 4/(4 + t^2), b = a/2.  Newton solves (4) divided by a,
+
+      r(f) = J f + 1/2 f x J f - (1 + t^2/4) mu,
+      dr/df = J + 1/2 (f^ J - (J f)^) - 1/2 mu f^T,
+
+  a quadratic in f (the same root, since a > 0).  The residual reported is
+  this one, at most (1 + t^2/4) times that of (4).
+
+Both are written in the component form of integrators/so3.py (scalar
+expressions), so that an ensemble under ``jax.vmap`` compiles to a few fused
+elementwise loops; ``LGVI(..., reference=True)`` is the step as first written,
+with so3.py matrices and ``jacfwd`` of vee(F J_d - J_d F^T) - mu, the oracle
+the structured step is tested against (tests/test_lgvi_structured.py).
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import ClassVar
 
 import jax
@@ -73,6 +100,27 @@ class ExpMap:
         """d/dt tau(f) tau(f)^T = hat(dexp_f f')."""
         return so3.dexp_matrix(f)
 
+    def matrix3(self, f):
+        """exp(f) in components (so3.rotation3)."""
+        a, b, _, _ = so3.exp_coefficients(so3.dot3(f, f))
+        return so3.rotation3(a, b, f)
+
+    def lgvi_residual(self, f, J, mu):
+        """r(f) = a J f + b f x J f - mu, equation (4) of the module docstring; components."""
+        a, b, _, _ = so3.exp_coefficients(so3.dot3(f, f))
+        Jf = so3.matvec3(J, f)
+        fJf = so3.cross3(f, Jf)
+        return tuple(a * Jf[i] + b * fJf[i] - mu[i] for i in range(3))
+
+    def lgvi_jacobian(self, f, J, mu):
+        """dr/df = a J + b (f^ J - (J f)^) + (a' J f + b' f x J f) f^T (module docstring); components."""
+        a, b, da, db = so3.exp_coefficients(so3.dot3(f, f))
+        Jf = so3.matvec3(J, f)
+        fJf = so3.cross3(f, Jf)
+        fJ, Jf_hat = so3.matmul3(so3.hat3(f), J), so3.hat3(Jf)
+        return tuple(tuple(a * J[i][j] + b * (fJ[i][j] - Jf_hat[i][j]) + (da * Jf[i] + db * fJf[i]) * f[j]
+                           for j in range(3)) for i in range(3))
+
 
 @register_static
 @dataclass(frozen=True)
@@ -92,6 +140,26 @@ class CayleyMap:
         """d/dt tau(f) tau(f)^T = hat(dcay_f f')."""
         return so3.dcay_matrix(f)
 
+    def matrix3(self, f):
+        """cay(f) in components (so3.rotation3)."""
+        a = 4 / (4 + so3.dot3(f, f))
+        return so3.rotation3(a, a / 2, f)
+
+    def lgvi_residual(self, f, J, mu):
+        """r(f) = J f + 1/2 f x J f - (1 + |f|^2/4) mu: equation (4) of the module docstring times
+        (4 + |f|^2)/4; components."""
+        Jf = so3.matvec3(J, f)
+        fJf = so3.cross3(f, Jf)
+        scale = 1 + so3.dot3(f, f) / 4
+        return tuple(Jf[i] + fJf[i] / 2 - scale * mu[i] for i in range(3))
+
+    def lgvi_jacobian(self, f, J, mu):
+        """dr/df = J + 1/2 (f^ J - (J f)^) - 1/2 mu f^T (module docstring); components."""
+        Jf = so3.matvec3(J, f)
+        fJ, Jf_hat = so3.matmul3(so3.hat3(f), J), so3.hat3(Jf)
+        return tuple(tuple(J[i][j] + (fJ[i][j] - Jf_hat[i][j]) / 2 - mu[i] * f[j] / 2 for j in range(3))
+                     for i in range(3))
+
 
 def chart_lagrangian(group_map, problem, R) -> LagrangianProblem:
     """L_k(x, x') = l(R tau(x), T(x) x') in the chart x -> R tau(x) at R: the rigid-body Lagrangian
@@ -108,27 +176,50 @@ def chart_lagrangian(group_map, problem, R) -> LagrangianProblem:
 
 @dataclass(frozen=True)
 class LGVI(ImplicitIntegrator):
-    """Lie group variational integrator of Lee, Leok & McClamroch; order 2."""
+    """Lie group variational integrator of Lee, Leok & McClamroch; order 2.
+
+    ``reference=True`` takes the step as first written (so3.py matrices, ``jacfwd`` Jacobian of
+    :meth:`reference_residual`), the oracle of the structured step (module docstring).
+    """
 
     group_map: ExpMap | CayleyMap = ExpMap()
+    reference: bool = field(default=False, kw_only=True)
 
     order: ClassVar[int] = 2
     symplectic: ClassVar[bool] = True
     on_group: ClassVar[bool] = True
     problem_types: ClassVar[tuple] = (RigidBodyProblem,)
 
-    def step(self, problem, carry, h):
-        R, Pi = carry.state
-        J_d = problem.J_d
-        M = problem.moment(R)
-        mu = h * Pi + h * h / 2 * M
+    def reference_residual(self, problem, mu, f):
+        """vee(F J_d - J_d F^T) - mu with F = tau(f): equation (1) with so3.py matrices."""
+        F = self.group_map(f)
+        return so3.vee(F @ problem.J_d - problem.J_d @ F.T) - mu
 
-        def residual(f):
-            F = self.group_map(f)
-            return so3.vee(F @ J_d - J_d @ F.T) - mu
+    def step(self, problem, carry, h):
+        if self.reference:
+            return self._reference_step(problem, carry, h)
+        R, Pi = (so3.components(x) for x in carry.state)
+        J, tau = problem.inertia, self.group_map
+        M = so3.components(problem.moment(carry.state[0]))
+        mu = tuple(h * Pi[i] + h * h / 2 * M[i] for i in range(3))
 
         # F ~ exp(h Omega) to first order, in either map's coordinates.
-        sol = newton_solve(residual, h * problem.angular_velocity(Pi), self.newton)
+        guess = tuple(h * x for x in so3.matvec3(problem.inverse_inertia, Pi))
+        sol = newton_solve(lambda f: tau.lgvi_residual(f, J, mu), guess, self.newton,
+                           lambda f: tau.lgvi_jacobian(f, J, mu))
+        F = tau.matrix3(sol.x)
+        R_next = so3.from_components(so3.matmul3(R, F))
+        Pi_half = tuple(Pi[i] + h / 2 * M[i] for i in range(3))
+        M_next = so3.components(problem.moment(R_next))
+        Pi_next = tuple(x + h / 2 * m for x, m in zip(so3.matvec3(so3.transpose3(F), Pi_half), M_next))
+        return Carry((R_next, so3.from_components(Pi_next))), StepInfo(sol.iterations, sol.residual, sol.converged)
+
+    def _reference_step(self, problem, carry, h):
+        R, Pi = carry.state
+        M = problem.moment(R)
+        mu = h * Pi + h * h / 2 * M
+        sol = newton_solve(lambda f: self.reference_residual(problem, mu, f), h * problem.angular_velocity(Pi),
+                           self.newton)
         F = self.group_map(sol.x)
         R_next = R @ F
         Pi_next = F.T @ (Pi + h / 2 * M) + h / 2 * problem.moment(R_next)

@@ -1,3 +1,5 @@
+import jax
+import numpy as np
 import pytest
 
 import integrators
@@ -39,3 +41,14 @@ def _release_compiled():
 def kepler_suite():
     """Kepler at the seed's setting: e = 0.6, h = 2.0, 100 steps."""
     return kepler.make()
+
+
+@pytest.fixture(scope="session")
+def pendulum3d_ensemble():
+    """``make(n)``: the 3D pendulum ensemble of the LGVI benchmarks, (R0, Pi0) of n members
+    (R0 = exp(0.5 xi), Pi0 = 0.3 eta, xi and eta standard normal, seed 0)."""
+    def make(n):
+        rng = np.random.default_rng(0)
+        R0 = np.asarray(jax.vmap(integrators.so3.exp)(0.5 * rng.standard_normal((n, 3))))
+        return R0, rng.standard_normal((n, 3)) * 0.3
+    return make
