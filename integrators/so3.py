@@ -493,7 +493,7 @@ def exp_coefficients(t2):
     lie_group.py, ExpMap.lgvi_jacobian), so the error there stays ~ eps.
     """
     small, t, a, b = _rodrigues_coefficients(t2)
-    tt = t * t  # safe t (1 off the closed-form branch), so the untaken branch stays finite
+    tt = t * t  # t is 1 where the series is taken, so the closed forms stay finite there (double where)
     da = jnp.where(small, _poly(t2, _SIN_T_OVER_T_SLOPE), (jnp.cos(t) - a) / tt)
     db = jnp.where(small, _poly(t2, _ONE_MINUS_COS_OVER_T2_SLOPE), (a - 2 * b) / tt)
     return a, b, da, db

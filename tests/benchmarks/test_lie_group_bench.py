@@ -7,18 +7,22 @@ pendulum, 10^4 steps for the LGVIs and RK4; the spectral Lie group VIs take
 the seed's setting (h = 0.6, 20 steps, t = 12, regular pendulum) for
 N = 5, 10, 20 nodes in each chart; the HP Lie group collocation methods
 the free body at h = 0.1, 1000 steps, s = 2 and 4; the ensemble case integrates N initial conditions of
-the 3D pendulum at once with jax.vmap (N = 10^4 by default; 10^5 with -m slow)
-and records sample-steps per second.
+the 3D pendulum at once with integrators.solve_ensemble (N = 10^4 by default; 10^5 with -m slow), fixed
+and adaptive Newton, interleaved with a hand-written kernel of the same map (the yardstick), and records
+sample-steps per second of each and the ratios.
 """
 
 import time
 
 import jax
+import jax.numpy as jnp
 import numpy as np
 import pytest
+from jax import lax
 
 import integrators
-from integrators import integrate, so3
+from integrators import NewtonSettings, RigidBodyProblem, integrate, so3
+from integrators.lie_group import LGVI, CayleyMap
 from suites import pendulum3d, rigid_body
 
 SUITES = {"rigid_body": (rigid_body.make, 0.1), "pendulum3d_regular": (pendulum3d.make_regular, 0.05)}
@@ -62,29 +66,116 @@ def test_hp_lie_per_step_cost(benchmark, chart, stages):
     assert summary["max_orthogonality_error"] < 1e-13 and summary["max_rel_casimir_error"] < 1e-13
 
 
-@pytest.mark.parametrize("n_samples", [10_000, pytest.param(100_000, marks=pytest.mark.slow)], ids=["1e4", "1e5"])
-def test_ensemble_throughput(benchmark, n_samples):
-    method, problem, steps, h = integrators.get("lgvi-cayley"), pendulum3d.PROBLEM, 20, 0.05
-    rng = np.random.default_rng(0)
-    R0 = np.asarray(jax.vmap(so3.exp)(0.5 * rng.standard_normal((n_samples, 3))))
-    Pi0 = rng.standard_normal((n_samples, 3)) * 0.3
+# --- Ensemble throughput: integrators.solve_ensemble against a hand-written kernel of the same map ---------
+#
+# The 3D pendulum of suites/pendulum3d.py, built here with its closed-form moment M = m g rho x (R^T e3)
+# (integrators/problems.py), LGVI-Cayley at h = 0.05 for 20 steps, members from the pendulum3d_ensemble
+# fixture.  NEWTON_ITERATIONS = 4 is the most the adaptive solve takes on this ensemble (checked below),
+# so the fixed-iteration solve converges for every member and both kernels do the same work.
+J_DIAG, RHO, MG, ENSEMBLE_H, ENSEMBLE_STEPS, NEWTON_ITERATIONS = (0.13, 0.28, 0.17), (0.0, 0.0, 0.3), 9.81, 0.05, 20, 4
+PENDULUM_ANALYTIC = RigidBodyProblem(np.diag(J_DIAG), lambda R: -MG * R[2] @ jnp.asarray(RHO),  # -m g e3^T R rho
+                                     analytic_moment=lambda R: MG * jnp.cross(jnp.asarray(RHO), R[2]))
 
-    @jax.jit
-    def final_states(R, Pi):
-        def one(R, Pi):
-            (q, p), info = integrators.solve(method, problem, (R, Pi), h, steps)
-            return q[-1], p[-1], info.converged.all()
-        return jax.vmap(one)(R, Pi)
 
-    jax.block_until_ready(final_states(R0, Pi0))  # compile
+def _yardstick(R, Pi, h, n_steps, iterations):
+    """The LGVI-Cayley map of integrators/lie_group.py for the pendulum above, by hand: every member's
+    12 state components as arrays over the ensemble, scalar expressions only, J diagonal, Newton on
+    r(f) = J f + f x J f / 2 - (1 + |f|^2/4) mu with J_r = J + (f^ J - (J f)^)/2 - mu f^T / 2, a fixed
+    number of corrections, Cramer's rule; no convergence test, residual or iteration count."""
+    J0, J1, J2 = J_DIAG
+    q0, q1, q2 = RHO
 
-    def run():
+    def moment(u0, u1, u2):  # m g rho x u, u = R^T e3 (the third row of R)
+        return MG * (q1 * u2 - q2 * u1), MG * (q2 * u0 - q0 * u2), MG * (q0 * u1 - q1 * u0)
+
+    def newton(_, f):
+        f0, f1, f2, u0, u1, u2 = f
+        g0, g1, g2 = J0 * f0, J1 * f1, J2 * f2
+        s = 1 + (f0 * f0 + f1 * f1 + f2 * f2) / 4
+        r0 = g0 + (f1 * g2 - f2 * g1) / 2 - s * u0
+        r1 = g1 + (f2 * g0 - f0 * g2) / 2 - s * u1
+        r2 = g2 + (f0 * g1 - f1 * g0) / 2 - s * u2
+        a00, a01, a02 = J0 - u0 * f0 / 2, (g2 - f2 * J1 - u0 * f1) / 2, (f1 * J2 - g1 - u0 * f2) / 2
+        a10, a11, a12 = (f2 * J0 - g2 - u1 * f0) / 2, J1 - u1 * f1 / 2, (g0 - f0 * J2 - u1 * f2) / 2
+        a20, a21, a22 = (g1 - f1 * J0 - u2 * f0) / 2, (f0 * J1 - g0 - u2 * f1) / 2, J2 - u2 * f2 / 2
+        c00, c01, c02 = a11 * a22 - a12 * a21, a12 * a20 - a10 * a22, a10 * a21 - a11 * a20
+        det = a00 * c00 + a01 * c01 + a02 * c02
+        d0 = (r0 * c00 + r1 * (a02 * a21 - a01 * a22) + r2 * (a01 * a12 - a02 * a11)) / det
+        d1 = (r0 * c01 + r1 * (a00 * a22 - a02 * a20) + r2 * (a02 * a10 - a00 * a12)) / det
+        d2 = (r0 * c02 + r1 * (a01 * a20 - a00 * a21) + r2 * (a00 * a11 - a01 * a10)) / det
+        return f0 - d0, f1 - d1, f2 - d2, u0, u1, u2
+
+    def step(_, state):
+        R, (p0, p1, p2) = state[:9], state[9:]
+        m0, m1, m2 = moment(*R[6:])
+        mu = (h * p0 + h * h / 2 * m0, h * p1 + h * h / 2 * m1, h * p2 + h * h / 2 * m2)
+        f0, f1, f2, *_ = lax.fori_loop(0, iterations, newton, (h * p0 / J0, h * p1 / J1, h * p2 / J2, *mu))
+        a = 4 / (4 + f0 * f0 + f1 * f1 + f2 * f2)
+        b = a / 2
+        F = ((1 - b * (f1 * f1 + f2 * f2), b * f0 * f1 - a * f2, b * f0 * f2 + a * f1),
+             (b * f0 * f1 + a * f2, 1 - b * (f0 * f0 + f2 * f2), b * f1 * f2 - a * f0),
+             (b * f0 * f2 - a * f1, b * f1 * f2 + a * f0, 1 - b * (f0 * f0 + f1 * f1)))
+        R_next = tuple(R[3 * i] * F[0][j] + R[3 * i + 1] * F[1][j] + R[3 * i + 2] * F[2][j]
+                       for i in range(3) for j in range(3))
+        w = (p0 + h / 2 * m0, p1 + h / 2 * m1, p2 + h / 2 * m2)
+        M_next = moment(*R_next[6:])
+        Pi_next = tuple(F[0][j] * w[0] + F[1][j] * w[1] + F[2][j] * w[2] + h / 2 * M_next[j] for j in range(3))
+        return (*R_next, *Pi_next)
+
+    state = lax.fori_loop(0, n_steps, step, (*(R[:, i, j] for i in range(3) for j in range(3)),
+                                             *(Pi[:, i] for i in range(3))))
+    return jnp.stack(state[:9], axis=-1).reshape(-1, 3, 3), jnp.stack(state[9:], axis=-1)
+
+
+def _interleaved(contenders, args, rounds):
+    """Compile each contender apart, then ``rounds`` rounds of one warm run each, in turn: (outputs,
+    minimum wall time per contender, compile time per contender)."""
+    outputs, compile_s = {}, {}
+    for name, fn in contenders.items():
         t0 = time.perf_counter()
-        out = jax.block_until_ready(final_states(R0, Pi0))
-        return out, time.perf_counter() - t0
+        outputs[name] = jax.block_until_ready(fn(*args))
+        compile_s[name] = time.perf_counter() - t0
+    walls = {name: [] for name in contenders}
+    for _ in range(rounds):
+        for name, fn in contenders.items():
+            t0 = time.perf_counter()
+            jax.block_until_ready(fn(*args))
+            walls[name].append(time.perf_counter() - t0)
+    return outputs, {name: min(w) for name, w in walls.items()}, compile_s
 
-    (R, _, converged), wall = benchmark.pedantic(run, rounds=1, iterations=1)
-    benchmark.extra_info.update({"samples": n_samples, "steps": steps,
-                                 "sample_steps_per_s": n_samples * steps / wall})
-    assert bool(np.all(converged))
+
+@pytest.mark.parametrize("n_samples", [10_000, pytest.param(100_000, marks=pytest.mark.slow)], ids=["1e4", "1e5"])
+def test_ensemble_throughput(benchmark, n_samples, pendulum3d_ensemble):
+    R0, Pi0 = pendulum3d_ensemble(n_samples)
+    h, steps = ENSEMBLE_H, ENSEMBLE_STEPS
+    fixed = LGVI(CayleyMap(), newton=NewtonSettings(fixed_iterations=NEWTON_ITERATIONS))
+    contenders = {
+        "solve_ensemble_fixed": jax.jit(lambda R, Pi: integrators.solve_ensemble(fixed, PENDULUM_ANALYTIC, (R, Pi),
+                                                                                 h, steps)),
+        "solve_ensemble_adaptive": jax.jit(lambda R, Pi: integrators.solve_ensemble(LGVI(CayleyMap()),
+                                                                                    PENDULUM_ANALYTIC, (R, Pi), h,
+                                                                                    steps)),
+        "yardstick": jax.jit(lambda R, Pi: _yardstick(R, Pi, h, steps, NEWTON_ITERATIONS)),
+    }
+    outputs, wall, compile_s = benchmark.pedantic(_interleaved, args=(contenders, (R0, Pi0), 5), rounds=1,
+                                                  iterations=1)
+    rate = {name: n_samples * steps / w for name, w in wall.items()}
+    benchmark.extra_info.update({
+        "samples": n_samples, "steps": steps, "newton_iterations": NEWTON_ITERATIONS,
+        **{f"sample_steps_per_s_{name}": r for name, r in rate.items()},
+        **{f"compile_s_{name}": c for name, c in compile_s.items()},
+        "sample_steps_per_s": rate["solve_ensemble_fixed"],
+        "ratio_to_yardstick": rate["solve_ensemble_fixed"] / rate["yardstick"],
+        "adaptive_ratio_to_yardstick": rate["solve_ensemble_adaptive"] / rate["yardstick"],
+    })
+    (R, Pi), info = outputs["solve_ensemble_fixed"]
+    (R_a, Pi_a), info_a = outputs["solve_ensemble_adaptive"]
+    R_y, Pi_y = outputs["yardstick"]
+    assert bool(np.all(info.converged)) and bool(np.all(info_a.converged))
+    assert int(np.max(info_a.iterations)) <= NEWTON_ITERATIONS  # so the fixed count is enough for everyone
+    # The same map, the same iterates up to the order of floating-point operations: 20 steps of a few ulps.
+    for other_R, other_Pi in ((R_y, Pi_y), (R_a, Pi_a)):
+        np.testing.assert_allclose(R, other_R, rtol=0, atol=1e-13)
+        np.testing.assert_allclose(Pi, other_Pi, rtol=0, atol=1e-13)
     assert float(np.max(jax.vmap(so3.orthogonality_error)(R))) < 1e-13
+    assert float(np.max(jax.vmap(so3.orthogonality_error)(R_y))) < 1e-13
