@@ -97,7 +97,8 @@ def test_structured_residual_and_jacobian_equal_the_autodiff_reference(map_name,
     for R, Pi, f in zip(*_random_states(50, 1, problem)):
         r, r_ref, jac, jac_ref = evaluate(R, Pi, f)
         # r is a difference of terms of size |J| (|f| + |f|^2) and |mu|: round-off relative to those.
-        terms = np.max(np.abs(J_of(problem))) * (np.abs(f).max() + np.abs(f).max() ** 2) + np.abs(_mu(problem, R, Pi)).max()
+        size = np.abs(f).max()
+        terms = np.max(np.abs(J_of(problem))) * (size + size**2) + np.abs(_mu(problem, R, Pi)).max()
         assert np.max(np.abs(r - r_ref)) <= 1e-14 * SCALE[map_name](f) * terms, (f, r, r_ref)
         assert _rel_max(jac, jac_ref) <= 1e-12, (f, jac, jac_ref)
 
