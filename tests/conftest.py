@@ -1,3 +1,5 @@
+import jax
+import numpy as np
 import pytest
 
 import integrators
@@ -52,3 +54,14 @@ def cli_error(capsys, argv) -> str:
     message = captured.err.strip()
     assert message.startswith("geomint: ") and "\n" not in message and "Traceback" not in message, captured.err
     return message
+
+
+@pytest.fixture(scope="session")
+def pendulum3d_ensemble():
+    """``make(n)``: the 3D pendulum ensemble of the LGVI benchmarks, (R0, Pi0) of n members
+    (R0 = exp(0.5 xi), Pi0 = 0.3 eta, xi and eta standard normal, seed 0)."""
+    def make(n):
+        rng = np.random.default_rng(0)
+        R0 = np.asarray(jax.vmap(integrators.so3.exp)(0.5 * rng.standard_normal((n, 3))))
+        return R0, rng.standard_normal((n, 3)) * 0.3
+    return make
