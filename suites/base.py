@@ -17,19 +17,33 @@ both kinds and is the only place that makes results and logs.
 from __future__ import annotations
 
 import hashlib
+import importlib.util
+import io
 import json
 import math
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from functools import cache
-from pathlib import Path
+from importlib import resources
 from typing import NamedTuple
 
 import numpy as np
 
-REFERENCE_DIR = Path(__file__).resolve().parents[1] / "reference_data"
+# reference_data/ of the checkout, installed as the package suites.reference_data (pyproject.toml)
+REFERENCE_DIR = resources.files("suites.reference_data")
 
 _TRUE, _FALSE = ("true", "yes", "on", "1"), ("false", "no", "off", "0")
+
+
+class MissingExtra(RuntimeError):
+    """An optional dependency is not installed; the message names the extra that brings it."""
+
+
+def require(extra: str, *modules: str, what: str) -> None:
+    """MissingExtra unless every module is importable: ``what`` needs them, ``pip install 'geomint[extra]'``."""
+    missing = [m for m in modules if importlib.util.find_spec(m) is None]
+    if missing:
+        raise MissingExtra(f"{what} needs {', '.join(missing)} (not installed): pip install 'geomint[{extra}]'")
 
 
 @dataclass(frozen=True)
@@ -220,15 +234,15 @@ class EnsembleSuite(Suite):
 
 @cache
 def load_reference(name: str) -> dict:
-    """The shipped reference ``name`` (e.g. 'pendulum3d_chaotic') from reference_data/, its sha256 checked against the MANIFEST."""
-    path = REFERENCE_DIR / f"{name}.npz"
+    """The shipped reference ``name`` (e.g. 'pendulum3d_chaotic'), its sha256 checked against the MANIFEST."""
+    file = f"{name}.npz"
     manifest = json.loads((REFERENCE_DIR / "MANIFEST.json").read_text())
-    if path.name not in manifest:
-        raise RuntimeError(f"{path}: no entry in reference_data/MANIFEST.json")
-    digest = hashlib.sha256(path.read_bytes()).hexdigest()
-    if digest != manifest[path.name]["sha256"]:
-        raise RuntimeError(f"{path}: sha256 {digest} does not match the MANIFEST's "
-                           f"{manifest[path.name]['sha256']}; regenerate with "
-                           f"{manifest[path.name]['generator']}")
-    with np.load(path) as data:
-        return {key: data[key] for key in data.files} | {"manifest": manifest[path.name]}
+    if file not in manifest:
+        raise RuntimeError(f"reference data {file}: no entry in its MANIFEST.json")
+    data = (REFERENCE_DIR / file).read_bytes()
+    digest = hashlib.sha256(data).hexdigest()
+    if digest != manifest[file]["sha256"]:
+        raise RuntimeError(f"reference data {file}: sha256 {digest} does not match the MANIFEST's "
+                           f"{manifest[file]['sha256']}; regenerate with {manifest[file]['generator']}")
+    with np.load(io.BytesIO(data)) as arrays:
+        return {key: arrays[key] for key in arrays.files} | {"manifest": manifest[file]}

@@ -49,7 +49,7 @@ import numpy as np
 import integrators
 from integrators import RigidBodyProblem, so3
 from suites import rigid_body
-from suites.base import EnsembleSuite, Frame, HStudy, Param, SuiteSpec, load_reference
+from suites.base import EnsembleSuite, Frame, HStudy, Param, SuiteSpec, load_reference, require
 from suites.uncertainty import matrix_fisher, so3_harmonic, sphere
 
 METHODS = ("pullback", "montecarlo")
@@ -412,6 +412,7 @@ def make(case: str = PARAMS["case"].default, method: str = PARAMS["method"].defa
          nodes: int = PARAMS["nodes"].default, frames: int = PARAMS["frames"].default,
          seed: int = PARAMS["seed"].default, h: float | None = None, n_steps: int | None = None) -> EnsembleSuite:
     """The suite for one case and reconstruction method (module docstring)."""
+    require("so3", "s2fft", "finufft", what="the uncertainty_so3 suite (SO(3) harmonic analysis)")
     if case not in CASES:
         raise ValueError(f"`case` must be one of {', '.join(CASES)}, got {case!r}.")
     if method not in METHODS:

@@ -34,15 +34,14 @@ from importlib import import_module
 
 import numpy as np
 
+from suites.base import require
+
 
 def _library(name: str):
     """s2fft's or finufft's module ``name``, imported on first use: importing them costs seconds (s2fft
     builds JAX kernels), which nothing but these transforms should pay."""
-    try:
-        return import_module(name)
-    except ImportError as exc:
-        raise ImportError(f"SO(3) harmonic analysis needs s2fft and finufft ({exc}); "
-                          "pip install 's2fft>=1.5,<2' 'finufft>=2.5,<3'") from exc
+    require("so3", "s2fft", "finufft", what="SO(3) harmonic analysis")
+    return import_module(name)
 
 __all__ = [
     "NUFFT_TOLERANCE",

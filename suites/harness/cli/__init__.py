@@ -29,6 +29,7 @@ from __future__ import annotations
 import argparse
 import sys
 
+from suites.base import MissingExtra
 from suites.harness.cli import benchmarks, listing, logs, runs, studies
 from suites.harness.cli.common import UsageError, enable_compile_cache, err
 from suites.harness.log_mcap import LogError
@@ -52,7 +53,7 @@ def main(argv=None) -> int:
         enable_compile_cache()
     try:
         return args.func(args)
-    except (UsageError, ValueError, TypeError, LogError) as exc:
+    except (UsageError, ValueError, TypeError, LogError, MissingExtra) as exc:
         print(f"geomint: {exc}", file=sys.stderr)  # one line, unwrapped
         return 2
     except KeyboardInterrupt:

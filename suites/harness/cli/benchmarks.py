@@ -3,13 +3,15 @@
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import sys
 from pathlib import Path
 
 from rich.table import Table
 
-from suites.harness.cli.common import UsageError, err, fmt, out
+from suites.base import require
+from suites.harness.cli.common import err, fmt, out
 
 
 def register(sub) -> None:
@@ -40,15 +42,19 @@ def register(sub) -> None:
 
 
 def cmd_bench(args) -> int:
-    matrix = Path(__file__).resolve().parents[3] / "tests" / "benchmarks" / "test_matrix_bench.py"
-    if not matrix.exists():
-        raise UsageError(f"{matrix} not found: `geomint bench` runs from a source checkout (pip install -e .)")
-    command = [sys.executable, "-m", "pytest", str(matrix), "--benchmark-enable", "-q", "-p", "no:cacheprovider",
+    require("bench", "pytest", "pytest_benchmark", what="geomint bench (the matrix runs under pytest-benchmark)")
+    from suites.harness import bench_matrix
+
+    # The matrix as it ships, under pytest-benchmark, with no configuration of the working directory's
+    # (an empty ini, no cache folder); output paths stay relative to the working directory.
+    command = [sys.executable, "-m", "pytest", bench_matrix.__file__, "-c", os.devnull, "--benchmark-enable", "-q",
+               "-p", "no:cacheprovider", "-W", "ignore::pytest.PytestUnknownMarkWarning",
                "-m", "quick" if args.quick else ""]
     if args.json:
-        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
-        command.append(f"--benchmark-json={args.json}")
-    return subprocess.call(command, cwd=matrix.parents[2])
+        path = Path(args.json).resolve()
+        path.parent.mkdir(parents=True, exist_ok=True)
+        command.append(f"--benchmark-json={path}")
+    return subprocess.call(command)
 
 
 def cmd_dashboard(args) -> int:
