@@ -208,17 +208,17 @@ def test_structured_trajectory_equals_the_reference_trajectory(map_name):
     np.testing.assert_allclose(a.p, b.p, rtol=0, atol=1e-12)
 
 
-def test_analytic_moment_equals_the_autodiff_moment():
+@pytest.mark.parametrize("rho", ["pendulum", "random"])
+def test_analytic_moment_equals_the_autodiff_moment(rho):
     rng = np.random.default_rng(5)
-    rho = jnp.asarray(rng.standard_normal(3))
+    rho = RHO if rho == "pendulum" else jnp.asarray(rng.standard_normal(3))
     R = jax.vmap(so3.exp)(jnp.asarray(2 * rng.standard_normal((50, 3))))
-    for rho_ in (RHO, rho):
-        auto = RigidBodyProblem(J_PEND, lambda R: -MG * E3 @ R @ rho_)
-        analytic = RigidBodyProblem(J_PEND, lambda R: -MG * E3 @ R @ rho_,
-                                    analytic_moment=lambda R: MG * jnp.cross(rho_, R[2]))
-        M, M_ref = jax.vmap(analytic.moment)(R), jax.vmap(auto.moment)(R)
-        # |M| <= m g |rho|; each side is a few products of O(1) entries.
-        np.testing.assert_allclose(M, M_ref, rtol=0, atol=1e-14 * MG * float(jnp.linalg.norm(rho_)))
+    auto = RigidBodyProblem(J_PEND, lambda R: -MG * E3 @ R @ rho)
+    analytic = RigidBodyProblem(J_PEND, lambda R: -MG * E3 @ R @ rho,
+                                analytic_moment=lambda R: MG * jnp.cross(rho, R[2]))
+    M, M_ref = jax.vmap(analytic.moment)(R), jax.vmap(auto.moment)(R)
+    # |M| <= m g |rho|; each side is a few products of O(1) entries.
+    np.testing.assert_allclose(M, M_ref, rtol=0, atol=1e-14 * MG * float(jnp.linalg.norm(rho)))
 
 
 def test_analytic_moment_needs_the_potential():
