@@ -261,7 +261,7 @@ def test_component_newton_takes_the_iterates_of_the_array_newton(settings):
 
 
 def test_component_newton_needs_three_components_and_a_jacobian():
-    (_, _, _), (F_c, J_c, x_c) = _lgvi_residual_pair([0.05, -0.1, 0.2])
+    (_, _, _), (F_c, _, x_c) = _lgvi_residual_pair([0.05, -0.1, 0.2])
     with pytest.raises(ValueError, match="component form"):
         newton_solve(F_c, x_c, NewtonSettings())
     with pytest.raises(ValueError, match="component form"):
