@@ -20,7 +20,7 @@ from integrators.base import (
 from integrators.integrate import EnsembleInfo, integrate, solve, solve_ensemble, symplecticity_defect
 from integrators.newton import NewtonSettings
 from integrators.problems import HamiltonianProblem, LagrangianProblem, RigidBodyProblem
-from integrators.registry import FAMILIES, REGISTRY, describe, get
+from integrators.registry import FAMILIES, REGISTRY, describe, get, register
 
 __all__ = [
     "FAMILIES",
@@ -40,6 +40,7 @@ __all__ = [
     "describe",
     "get",
     "integrate",
+    "register",
     "solve",
     "solve_ensemble",
     "symplecticity_defect",

@@ -7,6 +7,11 @@ DOP853).  ``FAMILIES`` holds the families whose last name part is a count
 (stages or nodes); ``get`` accepts any member, e.g. ``spectral-legendre-40``.
 Galerkin methods are also named in full as
 ``galerkin-<control>-<degree>-<quadrature>-<points>``.
+
+Methods from outside: :func:`register` adds a constructor in-process (a decorator), and installed
+packages add theirs through the entry-point group ``geomint.integrators`` (name -> constructor), loaded
+on the first look-up (:func:`load_plugins`); ``PLUGINS`` records which distribution (and version) brought
+each such name, so that a run's log can name it.
 """
 
 from __future__ import annotations
@@ -15,7 +20,8 @@ import dataclasses
 import re
 from collections.abc import Callable
 from dataclasses import dataclass
-from functools import partial
+from functools import cache, partial
+from importlib.metadata import entry_points
 
 from integrators import tableaus
 from integrators.base import ImplicitIntegrator
@@ -25,7 +31,8 @@ from integrators.hp_collocation import HPCollocation, HPLieCollocation, HPPositi
 from integrators.lie_group import LGVI, CayleyMap, ExpMap, SpectralLieVI
 from integrators.sprk import SPRK, VerletComposition
 
-__all__ = ["FAMILIES", "REGISTRY", "Family", "describe", "family_of", "get"]
+__all__ = ["FAMILIES", "PLUGINS", "REGISTRY", "Family", "describe", "family_of", "get", "load_plugins", "names",
+           "register"]
 
 
 @dataclass(frozen=True)
@@ -93,6 +100,38 @@ for _family in FAMILIES.values():
     for _n in _family.counts:
         REGISTRY[f"{_family.name}-{_n}"] = partial(_family.make, _n)
 
+PLUGINS: dict[str, str] = {}  # integrator name -> "distribution version" of the plug-in that registered it
+
+
+def register(name: str) -> Callable:
+    """Decorator registering a constructor (an Integrator subclass, or a function of keyword options)
+    under ``name``; a name that is taken is a ValueError."""
+    def decorate(make):
+        load_plugins()
+        if name in REGISTRY or family_of(name) is not None:
+            raise ValueError(f"integrator name {name!r} is taken.")
+        REGISTRY[name] = make
+        return make
+    return decorate
+
+
+@cache
+def load_plugins() -> None:
+    """Register the integrators of the installed plug-ins (entry-point group ``geomint.integrators``)."""
+    for entry in entry_points(group="geomint.integrators"):
+        source = f"{entry.dist.name} {entry.dist.version}" if entry.dist else entry.value
+        if entry.name in REGISTRY or family_of(entry.name) is not None:
+            raise RuntimeError(f"plug-in {source} registers integrator {entry.name!r}, a name geomint has.")
+        REGISTRY[entry.name] = entry.load()
+        PLUGINS[entry.name] = source
+
+
+def names() -> list[str]:
+    """Every registered name, the plug-ins' included."""
+    load_plugins()
+    return list(REGISTRY)
+
+
 _GALERKIN = re.compile(rf"galerkin-({'|'.join(CONTROLS)})-(\d+)-({'|'.join(QUADRATURES)})-(\d+)")
 
 
@@ -108,6 +147,7 @@ _NEWTON_OPTIONS = ("tol", "max_iter")
 
 
 def _constructor(name: str) -> Callable:
+    load_plugins()
     if name in REGISTRY:
         return REGISTRY[name]
     member = family_of(name)

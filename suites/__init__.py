@@ -2,13 +2,17 @@
 
 Suite definitions (one module per suite, or per pair of closely related suites) export a
 :class:`~suites.base.SuiteSpec`; :func:`spec` imports the one asked for, so listing the names costs no
-import of JAX.  The harness (runner, logs, viewer, benchmarks, dashboard, studies, the command line)
-lives in ``suites.harness`` and imports the definitions, never the other way round.
+import of JAX.  Installed packages add suites through the entry-point group ``geomint.suites``
+(name -> "module:attribute" of a SuiteSpec).  The harness (runner, logs, viewer, benchmarks, dashboard,
+studies, the command line) lives in ``suites.harness`` and imports the definitions, never the other way
+round; :func:`run`, :func:`converge` and :func:`read_log` are its Python API.
 """
 
 from __future__ import annotations
 
+from functools import cache
 from importlib import import_module
+from importlib.metadata import entry_points
 
 # name -> "module:attribute" of its SuiteSpec
 _SPECS = {
@@ -24,17 +28,60 @@ _SPECS = {
 }
 
 
+PLUGINS: dict[str, str] = {}  # suite name -> "distribution version" of the plug-in that registered it
+
+
+@cache
+def _load_plugins() -> None:
+    """Add the suites of installed plug-ins (entry-point group ``geomint.suites``: name -> a SuiteSpec)."""
+    for entry in entry_points(group="geomint.suites"):
+        source = f"{entry.dist.name} {entry.dist.version}" if entry.dist else entry.value
+        if entry.name in _SPECS:
+            raise RuntimeError(f"plug-in {source} registers suite {entry.name!r}, a name geomint has.")
+        _SPECS[entry.name] = entry.value
+        PLUGINS[entry.name] = source
+
+
 def names() -> list[str]:
-    """The registered suite names."""
+    """The registered suite names, the plug-ins' included."""
+    _load_plugins()
     return list(_SPECS)
 
 
 def spec(name: str):
     """The SuiteSpec registered under ``name``; KeyError naming the known ones."""
+    _load_plugins()
     if name not in _SPECS:
         raise KeyError(f"unknown suite {name!r}; known: {', '.join(sorted(_SPECS))}")
     module, _, attribute = _SPECS[name].partition(":")
     return getattr(import_module(module), attribute)
 
 
-__all__ = ["names", "spec"]
+def run(suite, integrators=None, h=None, steps=None, params=None, log_dir=None, log_every: int = 1):
+    """Run ``suite`` (a name, a SuiteSpec or a built suite) with ``integrators`` (registered names; default the
+    suite's set) at ``h`` and ``steps`` (default the suite's), ``params`` (a name or spec only); returns
+    suites.harness.runner.Results: one Result per integrator (metrics, per-step series, trajectory),
+    ``to_pandas()``, ``to_csv(path)``, ``to_parquet(path)``.  With ``log_dir`` every run is logged there."""
+    from suites.harness import runner
+
+    return runner.run(suite, integrators, h, steps, params, log_dir, log_every)
+
+
+def converge(suite, integrator, vary: str = "h", params=None, **study):
+    """A convergence study (suites.harness.runner.Study, with ``to_pandas()`` and friends): ``vary="h"``
+    halves h from ``h0`` (``halvings`` times), ``vary="nodes"`` runs a spectral family over ``counts``
+    (``h``, ``n_steps``); the defaults are the suite's study settings."""
+    from suites.harness import runner
+
+    return runner.converge(suite, integrator, vary, params, **study)
+
+
+def read_log(path):
+    """A run log read back (suites.harness.log_mcap.RunRecord: metadata, states, invariants, point clouds;
+    ``to_pandas()`` and friends)."""
+    from suites.harness.log_mcap import read_run
+
+    return read_run(path)
+
+
+__all__ = ["PLUGINS", "converge", "names", "read_log", "run", "spec"]

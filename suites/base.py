@@ -118,6 +118,17 @@ class NodesStudy:
 
 
 @dataclass(frozen=True)
+class BenchCase:
+    """A case of the benchmark matrix (geomint bench): an integrator at a setting; ``quick`` ones form
+    ``geomint bench --quick`` (within 2 minutes on 2 cores)."""
+
+    integrator: str
+    h: float
+    steps: int
+    quick: bool = False
+
+
+@dataclass(frozen=True)
 class SuiteSpec:
     """A suite as the harness sees it before building it (module docstring)."""
 
@@ -128,6 +139,7 @@ class SuiteSpec:
     integrators: tuple[str, ...]
     converge_h: HStudy | None = None
     converge_nodes: NodesStudy = NodesStudy()
+    bench: tuple[BenchCase, ...] = ()  # the suite's cases of the benchmark matrix
 
     def parse_params(self, values: dict | None) -> dict:
         """Typed parameters from raw values (command-line strings or JSON values); ValueError on an

@@ -31,7 +31,7 @@ import numpy as np
 
 from integrators import HamiltonianProblem, LagrangianProblem
 from suites import metrics
-from suites.base import HStudy, NodesStudy, Param, SuiteSpec, TrajectorySuite
+from suites.base import BenchCase, HStudy, NodesStudy, Param, SuiteSpec, TrajectorySuite
 
 PARAMS = {"e": Param(0.6, "eccentricity, 0 <= e < 1")}
 
@@ -202,4 +202,10 @@ SPEC = SuiteSpec(
     converge_h=HStudy(t_end=10.0, h0=default_h0),
     # --vary nodes: the talk's setting, h = 2.0 and 100 steps
     converge_nodes=NodesStudy(h=2.0, n_steps=100),
+    bench=(BenchCase("stormer-verlet", 0.05, 1000, quick=True), BenchCase("yoshida-6", 0.2, 1000),
+           BenchCase("kahan-li-8", 0.2, 1000, quick=True), BenchCase("sprk-gauss-2", 0.1, 1000, quick=True),
+           BenchCase("sprk-lobatto-3", 0.1, 1000), BenchCase("galerkin-lobatto-4-gauss-5", 0.3, 1000),
+           BenchCase("spectral-legendre-25", 2.0, 100, quick=True), BenchCase("spectral-cheb-25", 2.0, 100),
+           BenchCase("hp-gauss-2", 0.1, 1000), BenchCase("hp-positive-cheb-20", 2.0, 100),
+           BenchCase("rk4", 0.05, 1000, quick=True)),
 )

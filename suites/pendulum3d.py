@@ -36,7 +36,7 @@ from scipy.integrate import solve_ivp
 
 from integrators import RigidBodyProblem, so3
 from suites import metrics
-from suites.base import HStudy, NodesStudy, Param, SuiteSpec, TrajectorySuite, load_reference
+from suites.base import BenchCase, HStudy, NodesStudy, Param, SuiteSpec, TrajectorySuite, load_reference
 from suites.rigid_body import attitude_pose
 
 E3 = np.array([0.0, 0.0, 1.0])
@@ -242,6 +242,7 @@ REGULAR = SuiteSpec(
     make=make_regular, params=REGULAR_PARAMS, integrators=DEFAULT_INTEGRATORS,
     converge_h=HStudy(t_end=4.0, h0=default_h0),
     converge_nodes=NodesStudy(h=0.6, n_steps=20, nodes=(3, 16)),
+    bench=(BenchCase("lgvi-cayley", 0.05, 1000, quick=True), BenchCase("rk4-so3", 0.05, 1000)),
 )
 
 __all__ = ["PARAMS", "PROBLEM", "REGULAR", "REGULAR_PARAMS", "SPEC", "make", "make_regular", "problem"]

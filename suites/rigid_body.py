@@ -40,7 +40,7 @@ from scipy.special import ellipj, ellipk, ellipkinc
 
 from integrators import RigidBodyProblem, so3
 from suites import metrics
-from suites.base import HStudy, NodesStudy, Param, SuiteSpec, TrajectorySuite
+from suites.base import BenchCase, HStudy, NodesStudy, Param, SuiteSpec, TrajectorySuite
 
 PARAMS = {
     "I1": Param(2.0, "principal moment of inertia about body axis 1 (> 0)"),
@@ -313,6 +313,9 @@ SPEC = SuiteSpec(
     converge_h=HStudy(t_end=10.0, h0=default_h0),
     # --vary nodes: long steps (the body turns by about 0.8 rad per step), 20 of them
     converge_nodes=NodesStudy(h=0.6, n_steps=20, nodes=(3, 16)),
+    bench=(BenchCase("lgvi-exp", 0.1, 1000), BenchCase("lgvi-cayley", 0.1, 1000, quick=True),
+           BenchCase("rk4-so3", 0.1, 1000, quick=True), BenchCase("spectral-lie-cayley-5", 0.6, 20),
+           BenchCase("hp-lie-cayley-2", 0.1, 200)),
 )
 
 __all__ = ["PARAMS", "SPEC", "EulerSolution", "attitude", "body_momentum", "euler_solution", "make"]

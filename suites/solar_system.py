@@ -30,7 +30,7 @@ import numpy as np
 
 from integrators import HamiltonianProblem, LagrangianProblem
 from suites import metrics
-from suites.base import NodesStudy, Param, SuiteSpec, TrajectorySuite, load_reference
+from suites.base import BenchCase, NodesStudy, Param, SuiteSpec, TrajectorySuite, load_reference
 
 REFERENCE = "solar_system_de421"
 AU_KM = 149597870.6996262  # DE421's AU (MANIFEST units), checked on load
@@ -207,9 +207,12 @@ def make_outer(pluto: bool = False, h: float = 1825.0, n_steps: int = 10) -> Tra
 # No --vary h study: the orders are measured on Kepler.
 INNER = SuiteSpec(name="solar_inner", doc="Sun and the inner planets from DE421 at J2000, errors against DE421",
                   make=make_inner, params=INNER_PARAMS, integrators=INNER_INTEGRATORS,
-                  converge_nodes=NodesStudy(h=100.0, n_steps=100, nodes=(4, 40)))
+                  converge_nodes=NodesStudy(h=100.0, n_steps=100, nodes=(4, 40)),
+                  bench=(BenchCase("spectral-cheb-25", 100.0, 100),))
 OUTER = SuiteSpec(name="solar_outer", doc="Sun with the inner planets and the giants from DE421, errors against DE421",
                   make=make_outer, params=OUTER_PARAMS, integrators=OUTER_INTEGRATORS,
-                  converge_nodes=NodesStudy(h=1825.0, n_steps=10, nodes=(4, 40)))
+                  converge_nodes=NodesStudy(h=1825.0, n_steps=10, nodes=(4, 40)),
+                  # 91 steps of 200 days: 49.8 years, inside the DE421 extract
+                  bench=(BenchCase("kahan-li-8", 200.0, 91, quick=True), BenchCase("spectral-cheb-25", 1825.0, 10)))
 
 __all__ = ["INNER", "OUTER", "make_inner", "make_outer", "n_body_model", "n_body_problems", "reference_data"]

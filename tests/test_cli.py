@@ -1,7 +1,10 @@
 """The geomint command: list, run and converge, their JSON interfaces and their errors."""
 
+import csv
+import io
 import json
 import os
+import re
 import subprocess
 import sys
 
@@ -132,3 +135,25 @@ def test_the_persistent_compilation_cache_fills_and_can_be_turned_off(tmp_path):
         subprocess.run(argv, capture_output=True, text=True, timeout=300, check=True, env=env)
     assert list((tmp_path / "on" / "jax").iterdir())
     assert not (tmp_path / "off").exists()
+
+
+@pytest.mark.parametrize("fmt", ["table", "markdown", "csv"])
+def test_results_fit_100_columns_and_show_the_failure(capsys, fmt):
+    """Piped (as here) the tables fit 100 columns with every name and number whole; a failed row says where and
+    with which residual; markdown is one table; CSV is one row per run."""
+    code, out, _ = _run(capsys, "run", "kepler", "--no-log", "--steps", "20", "--format", fmt, "--integrator",
+                        "galerkin-lobatto-4-gauss-5", "--integrator", "spectral-legendre-25", "--integrator", "rk4")
+    assert code == 0
+    if fmt == "csv":
+        rows = list(csv.DictReader(io.StringIO(out)))
+        assert [r["integrator"] for r in rows] == ["galerkin-lobatto-4-gauss-5", "spectral-legendre-25", "rk4"]
+        assert rows[0]["error"].startswith("Newton did not converge at step") and float(rows[1]["final_position_error"])
+        return
+    assert re.search(r"galerkin-lobatto-4-gauss-5[:| ]+failed: Newton did not converge at step \d+ \(t = [\d.]+\): "
+                     r"residual [\d.e+-]+ after 30 iterations", " ".join(out.split())), out
+    if fmt == "table":
+        assert max(len(line) for line in out.splitlines() if not line.startswith("log:")) <= 100 and "…" not in out
+        assert out.count("spectral-legendre-25") == 2  # in each block of metrics
+    else:
+        table = [line for line in out.splitlines() if line.startswith("|")]
+        assert len(table) == 5 and len({line.count("|") for line in table}) == 1

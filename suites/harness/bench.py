@@ -1,6 +1,6 @@
 """The benchmark matrix (suite x integrator x setting), its JSON, the regression gate and the gab export.
 
-    geomint bench [--quick] [--json PATH]            # runs tests/benchmarks/test_matrix_bench.py
+    geomint bench [--quick] [--json PATH]            # runs suites/harness/bench_matrix.py
     geomint gate BASE.json NEW.json [--time-tolerance 10%] [--accuracy-tolerance 2x]
     geomint export-gab BENCH.json -o out.json        # github-action-benchmark customSmallerIsBetter
 
@@ -27,6 +27,8 @@ SCHEMA = 1
 
 @dataclass(frozen=True)
 class Case:
+    """A case of the matrix: a suite's BenchCase with the suite's name."""
+
     suite: str
     integrator: str
     h: float
@@ -38,29 +40,12 @@ class Case:
         return f"{self.suite}/{self.integrator}/h={self.h:g}/steps={self.steps}"
 
 
-MATRIX = (
-    Case("kepler", "stormer-verlet", 0.05, 1000, quick=True),
-    Case("kepler", "yoshida-6", 0.2, 1000),
-    Case("kepler", "kahan-li-8", 0.2, 1000, quick=True),
-    Case("kepler", "sprk-gauss-2", 0.1, 1000, quick=True),
-    Case("kepler", "sprk-lobatto-3", 0.1, 1000),
-    Case("kepler", "galerkin-lobatto-4-gauss-5", 0.3, 1000),
-    Case("kepler", "spectral-legendre-25", 2.0, 100, quick=True),
-    Case("kepler", "spectral-cheb-25", 2.0, 100),
-    Case("kepler", "hp-gauss-2", 0.1, 1000),
-    Case("kepler", "hp-positive-cheb-20", 2.0, 100),
-    Case("kepler", "rk4", 0.05, 1000, quick=True),
-    Case("rigid_body", "lgvi-exp", 0.1, 1000),
-    Case("rigid_body", "lgvi-cayley", 0.1, 1000, quick=True),
-    Case("rigid_body", "rk4-so3", 0.1, 1000, quick=True),
-    Case("rigid_body", "spectral-lie-cayley-5", 0.6, 20),
-    Case("rigid_body", "hp-lie-cayley-2", 0.1, 200),
-    Case("pendulum3d_regular", "lgvi-cayley", 0.05, 1000, quick=True),
-    Case("pendulum3d_regular", "rk4-so3", 0.05, 1000),
-    Case("solar_outer", "kahan-li-8", 200.0, 91, quick=True),  # 49.8 years: inside the DE421 extract
-    Case("solar_outer", "spectral-cheb-25", 1825.0, 10),
-    Case("solar_inner", "spectral-cheb-25", 100.0, 100),
-)
+def matrix() -> tuple[Case, ...]:
+    """The benchmark matrix: every registered suite's cases (SuiteSpec.bench), plug-ins' included."""
+    import suites
+
+    return tuple(Case(name, c.integrator, c.h, c.steps, c.quick) for name in suites.names()
+                 for c in suites.spec(name).bench)
 
 
 def accuracy_of(extra: dict) -> dict:
@@ -174,5 +159,5 @@ def validate_gab(entries) -> None:
             raise ValueError(f"entry {i} is not {{name: str, unit: str, value: finite number}}: {e!r}")
 
 
-__all__ = ["MATRIX", "SCHEMA", "Case", "Regression", "accuracy_of", "export_gab", "gate", "load_run",
+__all__ = ["SCHEMA", "Case", "Regression", "accuracy_of", "export_gab", "gate", "load_run",
            "parse_tolerance", "validate_gab"]

@@ -18,11 +18,11 @@ import pytest
 
 import suites
 from suites.harness import runner
-from suites.harness.bench import MATRIX, SCHEMA
+from suites.harness.bench import SCHEMA, matrix
 
 
 @pytest.mark.parametrize("case", [pytest.param(c, id=c.id, marks=pytest.mark.quick if c.quick else pytest.mark.slow)
-                                  for c in MATRIX])
+                                  for c in matrix()])
 def test_matrix(benchmark, case):
     run = runner.prepare(suites.spec(case.suite).build(), case.integrator, case.h, case.steps)
     first = run.integrate()  # compiles

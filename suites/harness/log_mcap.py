@@ -56,6 +56,8 @@ from mcap.exceptions import McapError
 from mcap.reader import make_reader
 from mcap.writer import CompressionType, IndexType, Writer
 
+from suites.harness.tables import Tabular
+
 __all__ = ["SCHEMAS", "CdrLayout", "LogError", "RunLog", "inspect_log", "read_run"]
 
 _SEP = "=" * 80 + "\n"
@@ -480,8 +482,9 @@ def _run_metadata(path, reader) -> dict:
 
 
 @dataclass
-class RunRecord:
-    """A log read back: metadata and the decoded channels as arrays."""
+class RunRecord(Tabular):
+    """A log read back: metadata and the decoded channels as arrays; as a table, one row per logged step
+    (step, t, the state's q and p components, the invariants)."""
 
     metadata: dict
     steps: np.ndarray
@@ -492,6 +495,12 @@ class RunRecord:
     positions: np.ndarray  # (k, n_bodies, 3) from the pose channel
     # key -> [(t, xyz (n, 3) float64 from float32, rgb (n, 3) uint8 or None)], one per PointCloud2 message
     point_clouds: dict = field(default_factory=dict)
+
+    def rows(self) -> list[dict]:
+        return [{"step": int(self.steps[k]), "t": float(self.times[k]),
+                 **{f"q{i}": float(x) for i, x in enumerate(self.q[k])},
+                 **{f"p{i}": float(x) for i, x in enumerate(self.p[k])},
+                 **{name: float(v[k]) for name, v in self.invariants.items()}} for k in range(len(self.steps))]
 
 
 def _points(msg) -> tuple[float, np.ndarray, np.ndarray | None]:

@@ -38,21 +38,32 @@ from integrators.integrate import clear_compiled
 from suites import metrics as _metrics
 from suites.base import EnsembleSuite, Suite, SuiteSpec
 from suites.harness.log_mcap import LogError, RunLog, read_run
+from suites.harness.tables import Tabular
 
 
 @dataclass
-class Result:
+class Result(Tabular):
+    """One run: its summary metrics, its per-step series (per frame for an ensemble suite) at ``times``, the
+    trajectory (trajectory suites), the log; as a table (``to_pandas()``), the per-step series."""
+
     integrator: str
     options: dict
     h: float
     steps: int
     metrics: dict = field(default_factory=dict)
     per_step: dict = field(default_factory=dict)
+    times: np.ndarray | None = None
     wall_time_s: float | None = None
     compile_time_s: float | None = None
     error: str | None = None
     trajectory: integrators.Trajectory | None = None
     log_path: Path | None = None
+
+    def rows(self) -> list[dict]:
+        if self.times is None:
+            return []
+        return [{"t": float(t), **{k: float(v[i]) for k, v in self.per_step.items()}}
+                for i, t in enumerate(self.times)]
 
     def to_json(self) -> dict:
         return {
@@ -127,6 +138,10 @@ def _open_log(run: Run, log_dir, log_every: int, *, q_size: int, p_size: int, in
     path = log_path(log_dir, run.suite, run.name, run.h)
     metadata = {"params": run.suite.params, "options": run.options, "h": repr(run.h), "steps": str(run.n_steps),
                 "reference": run.suite.reference_provenance}
+    plugins = {kind: source for kind, source in (("integrator", integrators.registry.PLUGINS.get(run.name)),
+                                                 ("suite", suites.PLUGINS.get(run.suite.name))) if source}
+    if plugins:  # what a replay must install
+        metadata["plugins"] = plugins
     return RunLog(path, suite=run.suite.name, integrator=run.name, run=metadata, q_size=q_size, p_size=p_size,
                   invariant_names=invariant_names, n_bodies=n_bodies, pose=pose, log_every=log_every,
                   point_clouds=point_clouds), path
@@ -173,6 +188,7 @@ def _run_trajectory(run: Run, log_dir, log_every: int, progress) -> Result:
                 log.finish(f"failed: {exc}")
             return result
         result.per_step, result.metrics = run.evaluate(traj)
+        result.times = traj.times
         if log_dir is not None:
             log.finish("ok", {k: _finite_or_none(v) for k, v in result.metrics.items()})
     result.wall_time_s, result.compile_time_s = traj.wall_time_s, traj.compile_time_s
@@ -212,6 +228,7 @@ def _run_ensemble(run: Run, log_dir, progress) -> Result:
         result.wall_time_s = time.perf_counter() - start
         result.metrics = suite.summary(run.method, run.h, run.n_steps, done)
         result.per_step = {k: np.array([f.metrics[k] for f in done]) for k in suite.frame_metrics}
+        result.times = np.array([f.t for f in done])
         if log_dir is not None:
             log.finish("ok", {k: _finite_or_none(v) for k, v in result.metrics.items()})
     if log_dir is not None and suite.picture is not None:
@@ -236,8 +253,70 @@ def run_json(suite: Suite, results: list[Result]) -> dict:
 
 
 @dataclass
-class Study:
-    """A convergence study: error at each point and the fit."""
+class Results(Tabular):
+    """The runs of one suite: indexable like a list of Result; as a table, one row per run (the integrator,
+    its setting, wall and compile time, the error if it failed, and the summary metrics)."""
+
+    suite: Suite
+    results: list[Result]
+
+    def __getitem__(self, key):
+        """The ``key``-th result, or the result of the integrator named ``key``."""
+        if isinstance(key, int):
+            return self.results[key]
+        for result in self.results:
+            if result.integrator == key:
+                return result
+        raise KeyError(f"no run of {key!r}; ran: {', '.join(r.integrator for r in self.results)}")
+
+    def __iter__(self):
+        return iter(self.results)
+
+    def __len__(self) -> int:
+        return len(self.results)
+
+    def rows(self) -> list[dict]:
+        return [{"integrator": r.integrator, "h": r.h, "steps": r.steps, "wall_time_s": r.wall_time_s,
+                 "compile_time_s": r.compile_time_s, "error": r.error, **r.metrics} for r in self.results]
+
+    def to_json(self) -> dict:
+        return run_json(self.suite, self.results)
+
+
+def _suite(suite, params: dict | None, **setting) -> Suite:
+    """A built suite from a name, a SuiteSpec or a built suite (which takes no params)."""
+    if isinstance(suite, str):
+        suite = suites.spec(suite)
+    if isinstance(suite, SuiteSpec):
+        return suite.build(params, **setting)
+    if params:
+        raise ValueError("`params` are for a suite given by name or spec, not for a built suite.")
+    return suite
+
+
+def run(suite, integrators=None, h=None, steps=None, params=None, log_dir=None, log_every: int = 1) -> Results:
+    """The Python API's run (``suites.run``): every integrator on the suite."""
+    built = _suite(suite, params)
+    names = [integrators] if isinstance(integrators, str) else integrators
+    return Results(built, run_suite(built, names, h, steps, log_dir=log_dir, log_every=log_every))
+
+
+def converge(suite, integrator: str, vary: str = "h", params=None, **study) -> Study:
+    """The Python API's convergence study (``suites.converge``): :func:`converge_h` or :func:`converge_nodes`."""
+    spec = suites.spec(suite) if isinstance(suite, str) else suite
+    if not isinstance(spec, SuiteSpec):
+        raise TypeError("`suite` must be a suite name or a SuiteSpec: a study builds the suite at each setting.")
+    params = spec.parse_params(params)
+    if vary == "h":
+        return converge_h(spec, params, integrator, **study)
+    if vary == "nodes":
+        return converge_nodes(spec, params, integrator, **study)
+    raise ValueError(f"`vary` must be 'h' or 'nodes', got {vary!r}.")
+
+
+@dataclass
+class Study(Tabular):
+    """A convergence study: error at each point and the fit; as a table, one row per point."""
 
     suite: Suite
     integrator: str
@@ -246,6 +325,9 @@ class Study:
     fit: _metrics.Fit
     expected: float | None
     predicted_rho: float | None
+
+    def rows(self) -> list[dict]:
+        return [{**p, "error": _finite_or_none(p["error"])} for p in self.points]
 
     def to_json(self) -> dict:
         return {
@@ -338,8 +420,13 @@ def replay_log(path) -> Replay:
         suite = spec.build(json.loads(meta["params"]))
         h, steps, options = float(meta["h"]), int(meta["steps"]), json.loads(meta["options"])
         name = meta["integrator"]
+        integrators.get(name)
     except (KeyError, ValueError) as exc:
         message = exc.args[0] if exc.args else repr(exc)
+        if "plugins" in meta:
+            plugins = json.loads(meta["plugins"])
+            needed = "; ".join(f"{kind} from {source}" for kind, source in plugins.items())
+            raise LogError(f"{path}: the run used plug-ins ({needed}); install them to replay it ({message})") from None
         raise LogError(f"{path}: geomint.run metadata incomplete or unknown ({message})") from None
     if isinstance(suite, EnsembleSuite):
         raise LogError(f"{path}: this {meta['suite']} log holds an ensemble's density frames, not one trajectory; "

@@ -14,8 +14,8 @@ from pathlib import Path
 
 from rich.console import Console
 
-# Tables are wide; when piped, rich would wrap them at 80 columns.
-out = Console(width=None if sys.stdout.isatty() else 160)
+# Tables fit the terminal's width; piped, 100 columns (rich would take 80).
+out = Console(width=None if sys.stdout.isatty() else 100)
 err = Console(stderr=True)
 
 

@@ -22,11 +22,11 @@ def _param_json(p) -> dict:
 
 def listing() -> dict:
     import suites
-    from integrators.registry import FAMILIES, REGISTRY, describe
+    from integrators.registry import FAMILIES, describe, names
 
     specs = [suites.spec(name) for name in suites.names()]
     return {
-        "integrators": [describe(name) for name in REGISTRY],
+        "integrators": [describe(name) for name in names()],
         "suites": [{"name": s.name, "doc": s.doc, "params": {k: _param_json(p) for k, p in s.params.items()},
                     "integrators": list(s.integrators)} for s in specs],
         "families": [{"name": f.name, "doc": f.doc, "varies_nodes": f.varies_nodes} for f in FAMILIES.values()],

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import sys
 from contextlib import contextmanager
 
 from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
@@ -33,6 +34,8 @@ def register(sub) -> None:
     p.add_argument("--integrator", action="append", help="registered name; repeat for several (default: suite's set)")
     p.add_argument("--h", type=float, help="step size (default: the suite's)")
     p.add_argument("--steps", type=int, help="number of steps (default: the suite's)")
+    p.add_argument("--format", choices=("table", "markdown", "csv"), default="table",
+                   help="results as tables that fit the terminal (default), one markdown table, or CSV on stdout")
     p.set_defaults(func=cmd_run)
 
     p = sub.add_parser("converge", parents=[suite, log, json_parent("every point and the fit")],
@@ -73,30 +76,62 @@ def cmd_run(args) -> int:
     for name in args.integrator or []:
         check_integrator(name)
     with _progress_bars() as progress:
-        results = runner.run_suite(suite, args.integrator, args.h, args.steps, progress=progress,
-                                   log_dir=log_dir(args), log_every=args.log_every)
+        results = runner.Results(suite, runner.run_suite(suite, args.integrator, args.h, args.steps, progress=progress,
+                                                         log_dir=log_dir(args), log_every=args.log_every))
+    if args.format == "csv":
+        results.write_csv(sys.stdout)
+    else:
+        _print_results(results, args, markdown=args.format == "markdown")
+    if args.json:
+        write_json(args.json, results.to_json())
+    return 0
+
+
+def _failure(error: str) -> str:
+    """The failure without its advice: where it happened, the residual and the iterations."""
+    return error.split(". Try")[0]
+
+
+def _print_results(results, args, markdown: bool) -> None:
+    """The summary metrics, one row per integrator.  As a table, the metrics go in blocks of columns that fit
+    the console (each block repeats the integrator), numbers in full; failed runs are listed below it."""
+    suite = results.suite
     bodies = [k[len("final_"):-len("_model_error_km")] for k in suite.metric_docs if k.endswith("_model_error_km")]
     per_body = {f"final_{b}_{kind}_km" for b in bodies for kind in _BODY_ERRORS}
     shown = [k for k in suite.metric_docs if k != "newton_iterations_max" and k not in per_body]
-    table = Table(title=f"{suite.name} {suite.params}  h = {args.h or suite.h}, steps = {args.steps or suite.n_steps}")
-    for col in ["integrator", *shown, "wall_time_s", "compile_time_s"]:
-        table.add_column(col, justify="right")
-    for r in results:
-        if r.error:
-            table.add_row(r.integrator, f"[red]failed: {r.error.split(':')[0]}[/red]", *[""] * (len(shown) + 1))
-            continue
-        table.add_row(r.integrator, *(fmt(r.metrics.get(k)) for k in shown), fmt(r.wall_time_s),
-                      fmt(r.compile_time_s))
-    out.print(table)
+    shown += ["wall_time_s", "compile_time_s"]
+    title = f"{suite.name} {suite.params}  h = {args.h or suite.h}, steps = {args.steps or suite.n_steps}"
+    ok = [r for r in results if not r.error]
+    cells = {r.integrator: {**{k: fmt(r.metrics.get(k)) for k in shown[:-2]}, "wall_time_s": fmt(r.wall_time_s),
+                            "compile_time_s": fmt(r.compile_time_s)} for r in ok}
+    if markdown:
+        print(f"**{title}**\n")
+        print("| integrator | " + " | ".join(shown) + " |")
+        print("|---" * (len(shown) + 1) + "|")
+        for r in results:
+            row = [f"failed: {_failure(r.error)}"] + [""] * (len(shown) - 1) if r.error else \
+                [cells[r.integrator][k] for k in shown]
+            print(f"| {r.integrator} | " + " | ".join(row) + " |")
+    else:
+        name_width = max([len("integrator"), *(len(r.integrator) for r in results)])
+        per_block = max(1, (out.width - name_width - 4) // 13)  # a number is 9 characters, a column 13 with padding
+        for start in range(0, len(shown), per_block):
+            table = Table(title=title if start == 0 else None)
+            table.add_column("integrator", no_wrap=True)
+            for key in shown[start:start + per_block]:
+                table.add_column(key.replace("_", " "), justify="right", min_width=9)
+            for r in ok:
+                table.add_row(r.integrator, *(cells[r.integrator][k] for k in shown[start:start + per_block]))
+            out.print(table)
+        for r in results:
+            if r.error:
+                out.print(f"[red]{r.integrator}: failed: {_failure(r.error)}[/red]")
     if bodies:
         out.print(_body_table(suite, results, bodies))
     out.print(f"reference: {suite.reference_provenance}")
     for r in results:
         if r.log_path:
-            out.print(f"log: {r.log_path}")
-    if args.json:
-        write_json(args.json, runner.run_json(suite, results))
-    return 0
+            out.print(f"log: {r.log_path}", soft_wrap=True)  # a path stays whole
 
 
 def _body_table(suite, results, bodies) -> Table:
