@@ -5,7 +5,8 @@
 
 period 2 pi, energy -1/2, angular momentum sqrt(1 - e^2).  The default
 h = 2.0 with 100 steps (about three steps per orbit) is the setting of
-Leok's talk (seed 000) for spectral variational integrators.
+M. Leok's talk "Computational geometric uncertainty propagation for Hamiltonian systems on a Lie group"
+(shared/seeds/000) for spectral variational integrators.
 
 Reference: the exact orbit from Kepler's equation E - e sin E = t (mean
 motion 1), solved by Newton to round-off; x = cos E - e,

@@ -158,7 +158,7 @@ def _headless_viewer(rrd, rbl, views):
     if not ICD.exists():
         pytest.skip(f"Mesa's software Vulkan driver is not installed ({ICD} missing; apt-get install "
                     "mesa-vulkan-drivers)")
-    from rerun.experimental import ViewerClient
+    from rerun import Viewer
 
     port = _free_port()
     proc = subprocess.Popen([viewer.rerun_executable(), "--headless", "--port", str(port), str(rrd), str(rbl)],
@@ -169,7 +169,7 @@ def _headless_viewer(rrd, rbl, views):
         while time.monotonic() < deadline:
             assert proc.poll() is None, f"viewer exited with {proc.returncode}"
             try:
-                client = ViewerClient.connect(f"rerun+http://127.0.0.1:{port}/proxy")
+                client = Viewer.connect(f"rerun+http://127.0.0.1:{port}/proxy")
                 state = client.get_state()
                 if not state.loading and state.active_recording and {v.name for v in state.views} >= set(views):
                     break

@@ -396,7 +396,7 @@ class RunLog:
         """Log one point cloud (e.g. an ensemble) on ``/<suite>/<integrator>/<key>`` at simulation time ``t``.
 
         ``xyz`` (n, 3) is stored as float32 fields x, y, z; ``rgb`` (n, 3), integers in [0, 255] or
-        floats in [0, 1], as a uint32 field ``colors`` packed 0xRRGGBBAA (opaque).  Why: Rerun 0.41's
+        floats in [0, 1], as a uint32 field ``colors`` packed 0xRRGGBBAA (opaque).  Why: Rerun's (0.41 to 0.46)
         PointCloud2 decoder makes ``Points3D:positions`` of x, y, z and passes every other field through
         as a component ``Points3D:<name>`` (rerun-io/rerun,
         ``crates/data_flow/re_mcap/src/parsers/ros2msg/sensor_msgs/point_cloud_2.rs``); it has no colour

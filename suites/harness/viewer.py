@@ -1,6 +1,6 @@
 """MCAP run log -> Rerun recording (.rrd) with a blueprint (.rbl), and the viewer.
 
-Rerun's MCAP loader decodes our ROS 2 channels natively (Rerun 0.41):
+Rerun's MCAP loader decodes our ROS 2 channels natively (Rerun 0.41 to 0.46):
 
 - ``/<suite>/<integrator>/pose`` (TFMessage) -> ``Transform3D`` with named frames
   ``world`` -> ``body<i>`` (float32 translations);
