@@ -164,7 +164,7 @@ def _compiled_advance(method, problem, carry, h, length):
 
 
 def integrate(method, problem, state0, h, n_steps, *, segment_steps: int | None = None,
-              on_segment=None) -> Trajectory:
+              on_segment=None, first_step: int = 0, warm=None) -> Trajectory:
     """Integrate ``n_steps`` steps of size ``h`` from ``state0 = (q0, p0)``.
 
     Raises TypeError/ValueError naming the bad argument before any tracing,
@@ -172,29 +172,40 @@ def integrate(method, problem, state0, h, n_steps, *, segment_steps: int | None 
 
     With ``segment_steps`` the scan runs in pieces of that many steps (the
     carry passed on exactly, so the result is bit-identical to one scan) and
-    ``on_segment(first_step, times, q, p)`` is called after each with the new
-    states (first with the initial state alone, ``first_step = 0``; on a
-    failed solve with the states before the failing step).  That is how a
-    caller logs a long run as it goes, losing at most one segment on an
-    interrupt.
+    ``on_segment(first_step, times, q, p, warm)`` is called after each with the
+    new states and the carry's warm start for the next step (first with the
+    initial state alone; on a failed solve with the states before the failing
+    step and ``warm`` None).  That is how a caller logs a long run as it goes,
+    losing at most one segment on an interrupt.
+
+    ``first_step`` and ``warm`` continue a run: ``state0`` is the state of step
+    ``first_step`` (t = first_step h) and ``warm`` the carry's warm start there
+    (as ``on_segment`` gave it), so the steps that follow are bit-identical to
+    those of the run that was interrupted.
     """
     q0, p0, h, n_steps = validate(method, problem, state0, h, n_steps)
     if segment_steps is not None and (isinstance(segment_steps, bool) or int(segment_steps) != segment_steps
                                       or segment_steps < 1):
         raise ValueError(f"`segment_steps` must be a positive integer, got {segment_steps!r}.")
-    times = h * np.arange(n_steps + 1)
+    if isinstance(first_step, bool) or int(first_step) != first_step or first_step < 0:
+        raise ValueError(f"`first_step` must be a non-negative integer, got {first_step!r}.")
+    times = h * (first_step + np.arange(n_steps + 1))
     if isinstance(method, ExternalIntegrator):
+        if first_step:
+            raise ValueError(f"{type(method).__name__} is not JAX code: it runs a whole span, it does not continue one.")
         traj = method.run(problem, (q0, p0), h, n_steps)
         if on_segment:
-            on_segment(0, traj.times, traj.q, traj.p)
+            on_segment(0, traj.times, traj.q, traj.p, None)
         return traj
 
-    if on_segment:
-        on_segment(0, times[:1], q0[None], p0[None])
-    seg = n_steps if segment_steps is None else min(int(segment_steps), n_steps)
     t0 = time.perf_counter()
     carry = method.init(problem, (q0, p0), h)
+    if warm is not None:
+        carry = carry._replace(warm=warm)
     wall, compile_time = time.perf_counter() - t0, 0.0
+    if on_segment:
+        on_segment(first_step, times[:1], q0[None], p0[None], carry.warm)
+    seg = n_steps if segment_steps is None else min(int(segment_steps), n_steps)
     qs, ps, infos = [q0[None]], [p0[None]], []
     done = 0
     while done < n_steps:
@@ -210,12 +221,12 @@ def integrate(method, problem, state0, h, n_steps, *, segment_steps: int | None 
         if not converged.all():
             k = int(np.argmin(converged))
             if on_segment and k:
-                on_segment(done + 1, times[done + 1:done + 1 + k], q[:k], p[:k])
+                on_segment(first_step + done + 1, times[done + 1:done + 1 + k], q[:k], p[:k], None)
             step = done + k + 1
-            raise ConvergenceError(step=step, time=times[step], residual=float(info.residual[k]),
+            raise ConvergenceError(step=first_step + step, time=times[step], residual=float(info.residual[k]),
                                    iterations=int(info.iterations[k]))
         if on_segment:
-            on_segment(done + 1, times[done + 1:done + 1 + length], q, p)
+            on_segment(first_step + done + 1, times[done + 1:done + 1 + length], q, p, carry.warm)
         qs.append(q)
         ps.append(p)
         infos.append(info)

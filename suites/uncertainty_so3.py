@@ -403,7 +403,7 @@ def _summary(settings: Settings, method, h: float, n_steps: int, frames: list[Fr
 def _picture(frames: list[Frame], path, title: str) -> None:
     """A PNG row of the frames' spheres."""
     sphere.write_png(path, [f.points["sphere"][1].reshape(*SPHERE.shape[:2], 3) for f in frames],
-                     [f.t for f in frames], title)
+                     [f.t for f in frames], title, key=[(f"body axis {i + 1}", rgb) for i, rgb in enumerate(_AXIS_RGB)])
 
 
 def make(case: str = PARAMS["case"].default, method: str = PARAMS["method"].default,

@@ -112,7 +112,7 @@ def test_segmented_run_is_bit_identical_and_reports_every_segment(name):
     whole = integrate(method, problem, STATE0, 0.1, 95)
     seen = []
     pieces = integrate(method, problem, STATE0, 0.1, 95, segment_steps=20,
-                       on_segment=lambda k, t, q, p: seen.append((k, len(t), q.copy())))
+                       on_segment=lambda k, t, q, p, warm: seen.append((k, len(t), q.copy())))
     np.testing.assert_array_equal(pieces.q, whole.q)
     np.testing.assert_array_equal(pieces.p, whole.p)
     assert [(k, n) for k, n, _ in seen] == [(0, 1), (1, 20), (21, 20), (41, 20), (61, 20), (81, 15)]
@@ -124,7 +124,7 @@ def test_failed_solve_reports_the_steps_before_it():
     seen = []
     with pytest.raises(ConvergenceError) as info:
         integrate(integrators.get("sprk-gauss-3", max_iter=4), kepler.HAMILTONIAN, (q[0], p[0]), 0.5, 20,
-                  segment_steps=4, on_segment=lambda k, t, q, p: seen.append((k, len(t))))
+                  segment_steps=4, on_segment=lambda k, t, q, p, warm: seen.append((k, len(t))))
     assert sum(n for _, n in seen) == info.value.step  # the initial state and every step before the failure
 
 
@@ -148,3 +148,17 @@ def test_solve_ensemble_names_the_first_member_that_failed():
     assert caught.value.sample == 2
     (q_one, _), _ = solve(method, kepler.HAMILTONIAN, (q[0], p[0]), 0.5, 1)
     np.testing.assert_array_equal(np.asarray(q_end[0]), np.asarray(q_one[-1]))
+
+
+@pytest.mark.parametrize("name", ["kahan-li-8", "sprk-gauss-3", "spectral-legendre-12"])
+def test_a_run_continued_from_a_segment_is_bit_identical(name):
+    method = integrators.get(name)
+    problem = kepler.LAGRANGIAN if name.startswith("spectral") else kepler.HAMILTONIAN
+    whole = integrate(method, problem, STATE0, 0.1, 60)
+    warms = {}
+    integrate(method, problem, STATE0, 0.1, 40, segment_steps=20,
+              on_segment=lambda k, t, q, p, warm: warms.__setitem__(k + len(t) - 1, warm))
+    rest = integrate(method, problem, (whole.q[40], whole.p[40]), 0.1, 20, first_step=40, warm=warms[40])
+    np.testing.assert_array_equal(rest.q, whole.q[40:])
+    np.testing.assert_array_equal(rest.p, whole.p[40:])
+    np.testing.assert_array_equal(rest.times, whole.times[40:])

@@ -25,7 +25,8 @@ def plugin_path(tmp_path_factory):
 
 
 def _run(argv, cwd, plugin_path=None):
-    env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
+    # neither this run's PYTHONPATH nor its xdist worker variables (pytest-benchmark turns itself off in a worker)
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH" and not k.startswith("PYTEST_")}
     if plugin_path is not None:
         env["PYTHONPATH"] = str(plugin_path)
     return subprocess.run([sys.executable, *argv], env=env, cwd=cwd, capture_output=True, text=True, timeout=600,

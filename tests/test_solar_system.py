@@ -96,4 +96,4 @@ def test_times_off_the_extract_grid_are_refused():
 def test_run_prints_the_model_integrator_split(capsys):
     assert cli.main(["run", "solar_outer", "--integrator", "spectral-cheb-25", "--steps", "2", "--no-log"]) == 0
     out = capsys.readouterr().out
-    assert "model error (truth vs DE421)" in out and "jupiter" in out
+    assert "model: truth vs DE421" in " ".join(out.split()) and "jupiter" in out

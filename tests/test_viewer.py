@@ -11,6 +11,7 @@ import signal
 import socket
 import subprocess
 import time
+import urllib.request
 from pathlib import Path
 
 import numpy as np
@@ -20,8 +21,8 @@ import pytest
 
 rr = pytest.importorskip("rerun", reason="rerun-sdk (the 'viewer' extra) is not installed")
 
-from suites import kepler
-from suites.harness import runner, viewer
+from suites import kepler, solar_system
+from suites.harness import log_mcap, runner, viewer
 
 ICD = Path("/usr/share/vulkan/icd.d/lvp_icd.x86_64.json")
 
@@ -65,9 +66,10 @@ def test_rerun_decodes_the_log(logged, source):
     for i, name in enumerate(names):
         np.testing.assert_array_equal(values[:, i], result.per_step[name])  # exact float64
 
-    _, states = _column(store, f"{prefix}/state", "geomint_msgs.msg.State:message")
-    fields = states.flatten()
-    np.testing.assert_array_equal(fields.field("step").to_numpy(), np.arange(201))
+    _, blocks = _column(store, f"{prefix}/state", "geomint_msgs.msg.StateBlock:message")  # Rerun lists the blocks
+    fields = blocks.flatten()
+    np.testing.assert_array_equal(fields.field("first_step").to_numpy(), [0, 1])  # the initial state, then 200
+    np.testing.assert_array_equal(fields.field("count").to_numpy(), [1, 200])
     np.testing.assert_array_equal(fields.field("q").flatten().to_numpy().reshape(-1, 2), traj.q)
 
 
@@ -86,7 +88,8 @@ def points_logged(tmp_path_factory):
               (0.5, rng.uniform(-0.3, 0.3, (300, 3)), np.tile(CYAN, (300, 1)))]
     with log_mcap.RunLog(path, suite="s", integrator="i", run={}, q_size=2, p_size=2, invariant_names=["e"],
                          point_clouds=("samples", "plain")) as log:
-        log.write_steps(np.arange(2), np.array([0.0, 0.5]), np.ones((2, 2)), np.ones((2, 2)), {"e": np.zeros(2)})
+        log.write_states(0, 0.5, np.ones((2, 2)), np.ones((2, 2)))
+        log.write_display(np.arange(2), np.array([0.0, 0.5]), np.ones((2, 2)), np.ones((2, 2)), {"e": np.zeros(2)})
         for step, (t, xyz, rgb) in enumerate(clouds):
             log.write_points("samples", t, xyz, rgb, step)
         log.write_points("plain", 0.5, np.ones((2, 3)))
@@ -161,11 +164,12 @@ def _headless_viewer(rrd, rbl, views):
     from rerun import Viewer
 
     port = _free_port()
-    proc = subprocess.Popen([viewer.rerun_executable(), "--headless", "--port", str(port), str(rrd), str(rbl)],
+    proc = subprocess.Popen([viewer.rerun_executable(), "--headless", "--bind", "127.0.0.1", "--port", str(port), str(rrd),
+                             str(rbl)],
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=viewer.viewer_env(),
                             start_new_session=True)  # the rerun shim and its native child in one group
     try:
-        deadline, state, client = time.monotonic() + 90, None, None
+        deadline, state, client = time.monotonic() + 180, None, None  # software rendering on 2 loaded cores
         while time.monotonic() < deadline:
             assert proc.poll() is None, f"viewer exited with {proc.returncode}"
             try:
@@ -203,5 +207,69 @@ def test_headless_viewer_shows_the_orbit_and_every_invariant_plot(logged, tmp_pa
         assert not views[name].reports, (name, views[name].reports)
     for name in result.per_step:
         assert "TimeSeries" in str(views[name].view_class)
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    print(f"viewer screenshot: {png}")
+
+
+def test_stock_rerun_reads_the_log_on_a_simulation_time_timeline(logged, tmp_path):
+    """`rerun mcap convert LOG --timeline-type duration` (the command the docs give for plain Rerun) puts the
+    messages on a duration timeline equal to simulation time."""
+    result, _, _ = logged
+    out = tmp_path / "stock.rrd"
+    subprocess.run([viewer.rerun_executable(), "mcap", "convert", str(result.log_path), "--timeline-type", "duration",
+                    "-o", str(out)], check=True, capture_output=True, timeout=120)
+    store = rr.chunk.RrdReader(str(out)).stream().collect()
+    entity = "/kepler/sprk-gauss-2/pose"
+    table = store.reader(index=viewer.TIMELINE, contents=entity).select(viewer.TIMELINE).to_arrow_table()
+    assert pa.types.is_duration(table[viewer.TIMELINE].type)
+    t, _ = _column(store, entity, "Transform3D:translation")
+    np.testing.assert_array_equal(t, np.round(result.trajectory.times * 1e9).astype(np.int64))
+
+
+def _listening(port: int) -> list[str]:
+    """The local addresses (hex, /proc/net/tcp) of the sockets listening on ``port``."""
+    rows = Path("/proc/net/tcp").read_text().splitlines()[1:] + Path("/proc/net/tcp6").read_text().splitlines()[1:]
+    return [row.split()[1].split(":")[0] for row in rows if row.split()[3] == "0A" and
+            int(row.split()[1].split(":")[1], 16) == port]
+
+
+def test_the_web_viewer_serves_on_the_loopback_address_only(logged):
+    _, rrd, rbl = logged
+    web, grpc = _free_port(), _free_port()
+    proc = subprocess.Popen([*viewer.viewer_command(rrd, rbl, web_port=web), "--port", str(grpc)],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=viewer.viewer_env(),
+                            start_new_session=True)
+    try:
+        deadline = time.monotonic() + 90
+        while True:
+            assert proc.poll() is None and time.monotonic() < deadline, "the web viewer did not start"
+            try:
+                with urllib.request.urlopen(f"http://127.0.0.1:{web}", timeout=5) as page:
+                    assert page.status == 200 and b"<html" in page.read(4096).lower()
+                break
+            except OSError:
+                time.sleep(0.5)
+        for port in (web, grpc):
+            assert _listening(port) and set(_listening(port)) == {"0100007F"}, (port, _listening(port))
+    finally:
+        os.killpg(proc.pid, signal.SIGTERM)
+        proc.wait(30)
+
+
+def test_headless_viewer_draws_every_bodys_trail_on_a_solar_log(tmp_path):
+    """The outer solar system over 50 years: the 3D view is scaled to the orbits (Neptune at 30 AU) and shows
+    each body's trail of past positions up to the time cursor (a screenshot, to look at)."""
+    result = runner.run_one(solar_system.make_outer(), "kahan-li-8", 200.0, 91, log_dir=tmp_path)
+    rrd, rbl = viewer.convert(result.log_path)
+    record = log_mcap.read_run(result.log_path)
+    assert record.positions.shape == (92, 5, 3) and np.linalg.norm(record.positions, axis=-1).max() > 29
+    with _headless_viewer(rrd, rbl, {"orbit"}) as client:
+        client.set_time(viewer.TIMELINE, duration=91 * 200.0, play_state="paused")
+        time.sleep(4.0)
+        png = tmp_path / "solar.png"
+        client.save_screenshot(str(png.resolve()))
+        state = client.get_state()
+    (orbit,) = [v for v in state.views if v.name == "orbit"]
+    assert not orbit.reports, orbit.reports
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     print(f"viewer screenshot: {png}")

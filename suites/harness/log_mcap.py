@@ -1,64 +1,83 @@
-"""Run logs as MCAP with ROS 2 (CDR) messages, which the Rerun viewer decodes natively.
+"""Run logs as MCAP with ROS 2 (CDR) messages: the exact trajectory in bulk, display channels within a budget.
 
-One log per run (one suite, one integrator, one setting).  Channels:
+One log per run (one suite, one integrator, one setting).  Channels, format 2:
 
-- ``/<suite>/<integrator>/pose``: ``tf2_msgs/msg/TFMessage``, one transform per body
-  (``world`` -> ``body<i>``; point masses have the identity rotation).  Rerun maps
-  it to Transform3D, which stores float32.
-- ``/<suite>/<integrator>/invariants``: ``sensor_msgs/msg/JointState`` whose names
-  are the suite's per-step metric names and whose positions are their values;
-  Rerun plots each as a named scalar series.
-- ``/<suite>/<integrator>/state``: ``geomint_msgs/msg/State`` (t, step, q[], p[]),
-  the exact float64 state.
+- ``/<suite>/<integrator>/state``: ``geomint_msgs/msg/StateBlock``, the exact float64 states in blocks of
+  consecutive steps (first_step, count, h, q[count x q_size], p[count x p_size]; t_k = k h), one message per
+  segment the runner integrates (10^4 steps), written and flushed to the file as each segment finishes:
+  replay is bit-identical for every step, and an interrupt or a kill loses at most the unfinished segment.
+  Rerun and Foxglove list it (a struct column); nothing plots it.
+- ``/<suite>/<integrator>/pose``: ``tf2_msgs/msg/TFMessage``, one transform per body (``world`` ->
+  ``body<i>``; point masses have the identity rotation), at the display stride.  Rerun maps it to
+  Transform3D (float32).
+- ``/<suite>/<integrator>/invariants``: ``sensor_msgs/msg/JointState`` whose names are the suite's per-step
+  metrics and whose positions are their values, at the display stride; with a stride K > 1 each metric also
+  has ``max_<name>``, its maximum over the K steps that end at the logged one (NaN-aware), so a spike
+  between two logged points is never hidden.  Rerun plots each as a named scalar series.
 - ``/<suite>/<integrator>/<key>`` for each key of ``point_clouds`` (e.g. ``samples``):
-  ``sensor_msgs/msg/PointCloud2`` in the frame ``world``, float32 fields x, y, z and,
-  when coloured, a uint32 field ``colors``; Rerun maps it to Points3D (see
-  :meth:`RunLog.write_points`).  The number of points may change from message to message.
-- a metadata record ``geomint.run`` (all strings): suite, params (JSON),
-  integrator, options (JSON), h, steps, log_every, package version, git commit,
-  reference provenance, and, once the run ends, ``status`` and the final
-  ``metrics`` (JSON).
+  ``sensor_msgs/msg/PointCloud2`` in the frame ``world``, float32 fields x, y, z and, when coloured, uint32
+  fields ``colors`` and ``rgba`` (see :meth:`RunLog.write_points`).
+- the run's metadata (all strings), written when the log opens (record ``geomint.run``, ``status``
+  ``running``) and again at close (record ``geomint.run.end``; two names, since Rerun warns about a key
+  repeated under one name; readers take the last): suite, params (JSON), integrator, options (JSON), h, steps,
+  package version, git commit, reference provenance, plug-ins, ``log_format`` (2), ``state_block_steps``,
+  ``display_stride`` and ``display_budget``, and at close ``status`` and the final ``metrics`` (JSON).
 
-Log time is simulation time: t in the suite's time unit maps to
-``round(t * 1e9)`` nanoseconds (so one unit reads as one second on Rerun's
-timeline); the header stamps carry the same time, and the step index is the
-``step`` field of the state message and the MCAP sequence number.
+The display stride K is the smallest that keeps each display channel within a budget of points
+(``DISPLAY_BUDGET``, 10^4: nobody reads more points on a plot) unless the caller sets it (``geomint run
+--log-every K``; 1 keeps every step).  The display channels are written once the run's metrics are known
+(at its end, or at an interrupt, for the steps done), in bulk: the messages of a channel share one layout,
+encoded with numpy into byte templates (:class:`CdrLayout`, checked against ``mcap_ros2``'s encoder in
+``tests/test_log_mcap.py``) and appended to the chunk as whole records (:class:`_Writer`).  Chunks are not
+compressed: float64 trajectories do not shrink (zstd took 30.6 of 32 MB for 10^6 Kepler steps, at 4x the
+time of writing them raw).
 
-The messages of a channel all have the same layout (fixed names, fixed array
-lengths), so they are encoded in batches with numpy into a byte template:
-about 6x faster than encoding dicts one by one.  A point cloud's message is
-such a template (up to the length of its data) followed by the point bytes.
-``tests/test_log_mcap.py`` checks that the bytes equal those of ``mcap_ros2``'s
-encoder.
+Log time is simulation time: t in the suite's time unit maps to ``round(t * 1e9)`` nanoseconds (one unit
+reads as one second on a duration timeline: ``rerun mcap convert --timeline-type duration``, or
+``geomint view``); the header stamps carry the same time and the MCAP sequence number is the step.
 
-Crash safety: messages are written as they come (chunked, zstd), the writer
-is closed in ``finally`` (:class:`RunLog` is a context manager), SIGINT and
-SIGTERM are held while a block of records is written (so an interrupt never
-lands inside the writer), and the runner integrates in segments, logging each
-as it finishes: an exception or SIGINT mid-run leaves a complete, readable
-file with every finished segment.
+Crash safety: signals (SIGINT, SIGTERM, SIGHUP) are deferred while a log is open: the first is noted and
+the run stops at the next block boundary with ``Interrupted`` (a second one stops at once, except inside
+the writer); the writer is closed in ``finally`` (:class:`RunLog` is a context manager) with the reason in
+``status``.  A file that was never closed (SIGKILL, disk full) has no footer: the reader keeps every
+complete record before the torn end (:func:`read_run` and :func:`inspect_log` say it is incomplete).  Chunk
+CRCs are written and checked on every read; a record longer than the file is truncation, never an
+allocation.
+
+Format 1 (logs written before 2026-12-15: one ``geomint_msgs/msg/State`` message of t, step, q, p per step,
+every channel at every step, metadata at close only) is still read and replayed.
 """
 
 from __future__ import annotations
 
-import contextlib
 import json
 import signal
 import struct
 import subprocess
+import sys
 import threading
 from dataclasses import dataclass, field
 from importlib import metadata as _pkg_metadata
+from io import BytesIO
 from pathlib import Path
 
 import numpy as np
+from mcap.data_stream import ReadDataStream
 from mcap.exceptions import McapError
-from mcap.reader import make_reader
+from mcap.opcode import Opcode
+from mcap.records import Channel, Chunk, Footer, Message, MessageIndex, Metadata, Schema, Statistics
+from mcap.stream_reader import breakup_chunk
 from mcap.writer import CompressionType, IndexType, Writer
 
 from suites.harness.tables import Tabular
 
-__all__ = ["SCHEMAS", "CdrLayout", "LogError", "RunLog", "inspect_log", "read_run"]
+__all__ = ["DISPLAY_BUDGET", "SCHEMAS", "CdrLayout", "Interrupted", "LogError", "RunLog", "RunRecord",
+           "decode_state_block", "display_stride", "encode_state_block", "inspect_log", "read_run"]
+
+LOG_FORMAT = 2
+DISPLAY_BUDGET = 10_000
+RUN_METADATA, RUN_METADATA_END = "geomint.run", "geomint.run.end"
+_MAGIC = b"\x89MCAP0\r\n"
 
 _SEP = "=" * 80 + "\n"
 
@@ -97,8 +116,9 @@ SCHEMAS = {
         _TIME,
         _POINT_FIELD,
     ),
-    # Shipped with the package: the exact float64 state of a run.
-    "geomint_msgs/msg/State": "float64 t\nuint64 step\nfloat64[] q\nfloat64[] p\n",
+    # Shipped with the package: a block of consecutive exact float64 states (t_k = k h), row-major.
+    "geomint_msgs/msg/StateBlock": ("uint64 first_step\nuint32 count\nfloat64 h\nuint32 q_size\nuint32 p_size\n"
+                                    "float64[] q\nfloat64[] p\nfloat64[] warm\n"),
 }
 
 
@@ -195,13 +215,36 @@ def invariants_layout(names) -> CdrLayout:
     return layout.uint32(0).uint32(0)  # empty velocity and effort
 
 
-def state_layout(q_size: int, p_size: int) -> CdrLayout:
-    return CdrLayout().float64(0.0, "t").uint64(0, "step").float64_array(q_size, "q").float64_array(p_size, "p")
+def encode_state_block(first_step: int, h: float, q: np.ndarray, p: np.ndarray, warm=()) -> bytes:
+    """A StateBlock's CDR bytes: k consecutive states from ``first_step`` (q (k, q_size), p (k, p_size)) and
+    the integrator's warm start after the last of them (its carry's leaves, flattened; empty if none)."""
+    k = len(q)
+    q, p = np.ascontiguousarray(q, dtype="<f8").reshape(k, -1), np.ascontiguousarray(p, dtype="<f8").reshape(k, -1)
+    warm = np.ascontiguousarray(warm, dtype="<f8").ravel()
+    # offsets after the 4-byte encapsulation header: first_step 0, count 8, h 16, q_size 24, p_size 28, q's length
+    # 32, q's data 40 (8-aligned); each later array's length, 4 bytes of padding, its 8-aligned data
+    head = b"\x00\x01\x00\x00" + struct.pack("<QI4xdIII4x", first_step, k, h, q.shape[1], p.shape[1], q.size)
+    return (head + q.tobytes() + struct.pack("<I4x", p.size) + p.tobytes() + struct.pack("<I4x", warm.size)
+            + warm.tobytes())
+
+
+def decode_state_block(data: bytes) -> tuple[int, float, np.ndarray, np.ndarray, np.ndarray]:
+    """(first_step, h, q (k, q_size), p (k, p_size), warm) of a StateBlock's CDR bytes."""
+    first_step, k, h, q_size, p_size, n_q = struct.unpack_from("<QI4xdIII", data, 4)
+    (n_p,) = struct.unpack_from("<I", data, 44 + 8 * n_q)
+    (n_w,) = struct.unpack_from("<I", data, 52 + 8 * (n_q + n_p))
+    if n_q != k * q_size or n_p != k * p_size or len(data) != 60 + 8 * (n_q + n_p + n_w):
+        raise ValueError(f"inconsistent StateBlock: {k} states of sizes {q_size}, {p_size}; arrays {n_q}, {n_p}")
+    q = np.frombuffer(data, "<f8", n_q, 44).reshape(k, q_size)
+    p = np.frombuffer(data, "<f8", n_p, 52 + 8 * n_q).reshape(k, p_size)
+    warm = np.frombuffer(data, "<f8", n_w, 60 + 8 * (n_q + n_p))
+    return first_step, h, q, p, warm
 
 
 _FLOAT32, _UINT32 = 7, 6  # sensor_msgs/PointField datatypes
 _POINTS = np.dtype([("x", "<f4"), ("y", "<f4"), ("z", "<f4")])
-_COLORED_POINTS = np.dtype([("x", "<f4"), ("y", "<f4"), ("z", "<f4"), ("colors", "<u4")])
+# ``colors`` (0xRRGGBBAA) is what Rerun draws; ``rgba`` (PCL's packing, 0xAARRGGBB) what PCL, RViz and Foxglove read
+_COLORED_POINTS = np.dtype([("x", "<f4"), ("y", "<f4"), ("z", "<f4"), ("colors", "<u4"), ("rgba", "<u4")])
 
 
 def point_cloud_layout(colors: bool) -> CdrLayout:
@@ -210,7 +253,7 @@ def point_cloud_layout(colors: bool) -> CdrLayout:
     points = _COLORED_POINTS if colors else _POINTS
     layout = _stamp(CdrLayout(), "world").uint32(1).uint32(0, "width").uint32(len(points.names))
     for name in points.names:
-        offset, datatype = points.fields[name][1], _UINT32 if name == "colors" else _FLOAT32
+        offset, datatype = points.fields[name][1], _UINT32 if name in ("colors", "rgba") else _FLOAT32
         layout.string(name).uint32(offset).uint8(datatype).uint32(1)
     layout.uint8(0)  # is_bigendian = false (a CDR bool is one byte)
     return layout.uint32(points.itemsize).uint32(0, "row_step").uint32(0, "data_length")
@@ -244,19 +287,22 @@ def _point_mass_pose(q):
     return pos, quat
 
 
-@contextlib.contextmanager
-def _interrupts_deferred():
-    """Hold SIGINT/SIGTERM while a block of records is written, so that Ctrl-C lands between
-    records (a KeyboardInterrupt inside the writer would leave a half-written chunk)."""
-    signals = {signal.SIGINT, signal.SIGTERM}
-    if threading.current_thread() is not threading.main_thread():
-        yield
-        return
-    old = signal.pthread_sigmask(signal.SIG_BLOCK, signals)
-    try:
-        yield
-    finally:
-        signal.pthread_sigmask(signal.SIG_SETMASK, old)
+
+
+def display_stride(n_steps: int, budget: int = DISPLAY_BUDGET) -> int:
+    """The smallest stride K with at most ``budget`` display points over steps 0..n_steps (plus the last)."""
+    return max(1, -(-(n_steps + 1) // budget))
+
+
+class Interrupted(Exception):
+    """A logged run stopped by a signal, at a safe point: every finished block is in the log."""
+
+    def __init__(self, signum: int):
+        self.signum = signum
+        super().__init__(f"interrupted by {signal.Signals(signum).name}")
+
+
+_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
 
 
 def _time_ns(t) -> np.ndarray:
@@ -279,10 +325,47 @@ def package_version() -> str:
         return "unknown"
 
 
+class _Writer(Writer):
+    """mcap's Writer with two additions, on its private chunk state (mcap 1.x, pinned): many messages of one
+    channel appended as whole records, and the open chunk written out now."""
+
+    def add_messages(self, channel_id: int, log_times: np.ndarray, rows: np.ndarray, sequences: np.ndarray):
+        n, size = rows.shape
+        record = np.dtype({"names": ["op", "length", "channel", "sequence", "log", "publish", "data"],
+                           "formats": ["u1", "<u8", "<u2", "<u4", "<u8", "<u8", (np.uint8, size)],
+                           "offsets": [0, 1, 9, 11, 15, 23, 31], "itemsize": 31 + size})
+        records = np.empty(n, record)
+        records["op"], records["length"], records["channel"] = int(Opcode.MESSAGE), 22 + size, channel_id
+        records["sequence"], records["log"], records["publish"], records["data"] = sequences, log_times, log_times, rows
+        builder, stats = self._Writer__chunk_builder, self._Writer__statistics
+        per_chunk = max(1, self._Writer__chunk_size // record.itemsize)
+        for start in range(0, n, per_chunk):
+            part, times = records[start:start + per_chunk], log_times[start:start + per_chunk]
+            first, last = int(times.min()), int(times.max())
+            builder.message_start_time = first if builder.num_messages == 0 else min(builder.message_start_time, first)
+            builder.message_end_time = max(builder.message_end_time, last)
+            index = builder.message_indices.setdefault(channel_id, MessageIndex(channel_id=channel_id, records=[]))
+            offset = builder.count
+            index.records.extend(zip(times.tolist(), range(offset, offset + len(part) * record.itemsize,
+                                                           record.itemsize)))
+            builder.num_messages += len(part)
+            builder.record_writer.write(part.tobytes())
+            stats.message_start_time = first if stats.message_count == 0 else min(stats.message_start_time, first)
+            stats.message_end_time = max(stats.message_end_time, last)
+            stats.message_count += len(part)
+            stats.channel_message_counts[channel_id] += len(part)
+            self._Writer__maybe_finalize_chunk()
+
+    def write_chunk(self) -> None:
+        """Close the open chunk and hand it to the file now (a kill after this keeps it)."""
+        self._Writer__finalize_chunk()
+        self._Writer__stream.flush()
+
+
 @dataclass
 class _Channel:
     id: int
-    layout: CdrLayout
+    layout: CdrLayout | None = None
 
 
 @dataclass
@@ -291,22 +374,34 @@ class _PointCloudChannel:
     colored: bool | None = None  # fixed by the first message
 
 
-class RunLog:
-    """Writer of one run's log; use as a context manager so it is closed on any exit.
+def open_exclusive(path: Path):
+    """``path`` (or ``<stem>-1``, ``-2``, ... beside it) created exclusively: two runs never share a file."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    candidate, i = path, 1
+    while True:
+        try:
+            return open(candidate, "xb"), candidate
+        except FileExistsError:
+            candidate, i = path.with_name(f"{path.stem}-{i}{path.suffix}"), i + 1
 
-    ``pose(q)`` maps a block of configurations (k, ...) to body positions
-    (k, n_bodies, 3) and unit quaternions (k, n_bodies, 4) in (x, y, z, w)
-    order; the default treats a vector q as one point mass (padded to 3D,
-    identity rotation).  ``q_size`` and ``p_size`` are the flattened sizes of
-    one configuration and one momentum.  Each key of ``point_clouds`` adds a
-    PointCloud2 channel ``/<suite>/<integrator>/<key>`` written by :meth:`write_points`.
+
+class RunLog:
+    """Writer of one run's log (module docstring); use as a context manager so it is closed on any exit.
+
+    ``pose(q)`` maps a block of configurations (k, ...) to body positions (k, n_bodies, 3) and unit
+    quaternions (k, n_bodies, 4) in (x, y, z, w) order; the default treats a vector q as one point mass.
+    ``q_size`` and ``p_size`` are the flattened sizes of one configuration and one momentum.  Each key of
+    ``point_clouds`` adds a PointCloud2 channel written by :meth:`write_points`.  The file is created
+    exclusively (``open_exclusive``); ``path`` is the one it got.
     """
 
     def __init__(self, path, *, suite: str, integrator: str, run: dict, q_size: int, p_size: int,
-                 invariant_names, n_bodies: int = 1, pose=None, log_every: int = 1,
+                 invariant_names, n_bodies: int = 1, pose=None, display_stride: int = 1,
+                 display_budget: int | None = None, state_block_steps: int | None = None,
                  point_clouds: tuple[str, ...] = ()):
-        if isinstance(log_every, bool) or int(log_every) != log_every or log_every < 1:
-            raise ValueError(f"`log_every` must be a positive integer, got {log_every!r}.")
+        if isinstance(display_stride, bool) or int(display_stride) != display_stride or display_stride < 1:
+            raise ValueError(f"`display_stride` must be a positive integer, got {display_stride!r}.")
         point_clouds = tuple(point_clouds)
         for key in point_clouds:
             if not isinstance(key, str) or not key or "/" in key or key in ("pose", "invariants", "state"):
@@ -314,31 +409,33 @@ class RunLog:
                                  f"invariants and state, got {key!r}.")
         if len(set(point_clouds)) != len(point_clouds):
             raise ValueError(f"`point_clouds` keys must be unique, got {point_clouds!r}.")
-        self.path = Path(path)
-        self.path.parent.mkdir(parents=True, exist_ok=True)
-        self.log_every = int(log_every)
+        self.display_stride = int(display_stride)
         self.pose = pose or _point_mass_pose
-        self.invariant_names = list(invariant_names)
-        self._file = open(self.path, "wb")  # noqa: SIM115 -- open for the writer's life, closed in close()
-        # No per-message index records: they halve the Python writer's speed, and readers
-        # (mcap, Rerun) find messages through the chunk index, which is kept.
-        self._writer = Writer(self._file, compression=CompressionType.ZSTD,
-                              index_types=IndexType.ALL & ~IndexType.MESSAGE)
+        self.metric_names = list(invariant_names)
+        self.invariant_names = self.metric_names + (
+            [f"max_{name}" for name in self.metric_names] if self.display_stride > 1 else [])
+        self._file, self.path = open_exclusive(path)
+        # No per-message index records (readers find messages through the chunk index, which is kept); no
+        # compression (module docstring).
+        self._writer = _Writer(self._file, compression=CompressionType.NONE,
+                               index_types=IndexType.ALL & ~IndexType.MESSAGE)
         self._writer.start(profile="ros2", library=f"geomint/{package_version()}")
         self._run = {
-            "suite": suite, "integrator": integrator, "log_every": str(self.log_every),
-            "geomint_version": package_version(), "git_commit": _git_commit(), "status": "running",
+            "suite": suite, "integrator": integrator, "geomint_version": package_version(),
+            "git_commit": _git_commit(), "status": "running", "log_format": str(LOG_FORMAT),
+            "display_stride": str(self.display_stride),
+            "display_budget": "" if display_budget is None else str(display_budget),
+            "state_block_steps": "" if state_block_steps is None else str(state_block_steps),
             **{k: v if isinstance(v, str) else json.dumps(v) for k, v in run.items()},
         }
         prefix = f"/{suite}/{integrator}"
         self._channels = {}
-        for key, datatype, layout in (("pose", "tf2_msgs/msg/TFMessage", pose_layout(n_bodies)),
+        for key, datatype, layout in (("state", "geomint_msgs/msg/StateBlock", None),
+                                      ("pose", "tf2_msgs/msg/TFMessage", pose_layout(n_bodies)),
                                       ("invariants", "sensor_msgs/msg/JointState",
-                                       invariants_layout(self.invariant_names)),
-                                      ("state", "geomint_msgs/msg/State", state_layout(q_size, p_size))):
+                                       invariants_layout(self.invariant_names))):
             schema = self._writer.register_schema(datatype, "ros2msg", SCHEMAS[datatype].encode())
-            channel = self._writer.register_channel(f"{prefix}/{key}", "cdr", schema)
-            self._channels[key] = _Channel(channel, layout)
+            self._channels[key] = _Channel(self._writer.register_channel(f"{prefix}/{key}", "cdr", schema), layout)
         self._point_clouds = {}
         if point_clouds:
             datatype = "sensor_msgs/msg/PointCloud2"
@@ -349,24 +446,98 @@ class RunLog:
         self._point_layouts = {colored: point_cloud_layout(colored) for colored in (False, True)}
         self.n_bodies, self.q_size, self.p_size = n_bodies, q_size, p_size
         self.messages = 0
+        self.signal_received: int | None = None
+        self._writing = False
+        self._old_handlers: dict = {}
         self._closed = False
+        self._guarded(lambda: self._writer.add_metadata(RUN_METADATA, dict(self._run)))
+
+    # ---- signals: deferred to block boundaries while the log is open ----
 
     def __enter__(self):
+        if threading.current_thread() is threading.main_thread():
+            for signum in _SIGNALS:
+                self._old_handlers[signum] = signal.signal(signum, self._on_signal)
         return self
 
+    def _on_signal(self, signum, frame) -> None:
+        if self.signal_received is None:
+            self.signal_received = signum
+            print(f"geomint: {signal.Signals(signum).name}: stopping after the current block; again to stop at once",
+                  file=sys.stderr)
+        elif not self._writing:
+            raise Interrupted(signum)
+
+    def check_interrupt(self) -> None:
+        """Raise :class:`Interrupted` if a signal arrived: call it where stopping loses nothing."""
+        if self.signal_received is not None:
+            raise Interrupted(self.signal_received)
+
     def __exit__(self, exc_type, exc, tb):
-        if exc_type is not None and self._run["status"] == "running":
-            self._run["status"] = f"interrupted: {exc_type.__name__}"
-        self.close()
+        try:
+            if exc_type is not None and self._run["status"] == "running":
+                reason = signal.Signals(exc.signum).name if isinstance(exc, Interrupted) else exc_type.__name__
+                self._run["status"] = f"interrupted: {reason}"
+            self.close()
+        finally:
+            for signum, handler in self._old_handlers.items():
+                signal.signal(signum, handler)
+            self._old_handlers.clear()
         return False
 
-    def write_steps(self, steps, times, q, p, invariants: dict) -> None:
-        """Log a block of consecutive steps (indices ``steps``), keeping every ``log_every``-th."""
+    def _guarded(self, write) -> None:
+        """Run ``write`` with signals deferred; a full disk becomes a LogError naming the file."""
+        self._writing = True
+        try:
+            write()
+        except OSError as exc:
+            if exc.errno == 28:  # ENOSPC
+                self._abandon()
+                raise LogError(f"disk full while logging {self.path}: the log keeps every block written before "
+                               "(geomint inspect reads it)") from None
+            raise
+        finally:
+            self._writing = False
+
+    def _abandon(self) -> None:
+        """Leave the file as it is on disk, unfinished (the reader recovers its complete records)."""
+        self._closed = True
+        try:
+            self._file.close()
+        except OSError:
+            pass
+
+    # ---- writing ----
+
+    def write_states(self, first_step: int, h: float, q, p, warm=()) -> None:
+        """One block of consecutive exact states from step ``first_step`` (t_k = k h), and the warm start that
+        continues the run after it (flattened), on disk when this returns."""
+        q, p = np.asarray(q), np.asarray(p)
+        data = encode_state_block(int(first_step), float(h), q.reshape(len(q), -1), p.reshape(len(p), -1), warm)
+        t = int(_time_ns(first_step * h))
+
+        def write():
+            self._writer.add_message(self._channels["state"].id, t, data, t, int(first_step))
+            self._writer.write_chunk()
+
+        self._guarded(write)
+        self.messages += 1
+
+    def write_display(self, steps, times, q, p, per_step: dict) -> None:
+        """Pose and invariants at the display stride (steps that are multiples of it, and the last), each
+        invariant with its maximum over the stride's window when the stride is above 1."""
         steps = np.asarray(steps)
-        keep = steps % self.log_every == 0
-        if not keep.any():
+        if not len(steps):
             return
-        steps, times, q, p = steps[keep], np.asarray(times)[keep], np.asarray(q)[keep], np.asarray(p)[keep]
+        picks = np.flatnonzero(steps % self.display_stride == 0)
+        if not len(picks) or picks[-1] != len(steps) - 1:
+            picks = np.append(picks, len(steps) - 1)
+        series = {name: np.asarray(per_step[name], dtype=np.float64) for name in self.metric_names}
+        values = {name: v[picks] for name, v in series.items()}
+        if self.display_stride > 1:  # window j is the steps after pick j - 1 up to pick j
+            starts = np.concatenate([[0], picks[:-1] + 1])
+            values |= {f"max_{name}": np.fmax.reduceat(v, starts) for name, v in series.items()}
+        steps, times, q = steps[picks], np.asarray(times)[picks], np.asarray(q)[picks]
         k = len(steps)
         ns = _time_ns(times)
         sec, nanosec = ns // 1_000_000_000, ns % 1_000_000_000
@@ -376,32 +547,27 @@ class RunLog:
             pose_values |= {f"sec{b}": sec, f"nanosec{b}": nanosec}
             pose_values |= {f"{axis}{b}": pos[:, b, i] for i, axis in enumerate("xyz")}
             pose_values |= {f"r{axis}{b}": quat[:, b, i] for i, axis in enumerate("xyzw")}
-        q, p = q.reshape(k, -1), p.reshape(k, -1)
         inv_values = {"sec": sec, "nanosec": nanosec}
-        inv_values |= {f"position[{i}]": np.asarray(invariants[n])[keep] for i, n in enumerate(self.invariant_names)}
-        state_values = {"t": times, "step": steps}
-        state_values |= {f"q[{i}]": q[:, i] for i in range(self.q_size)}
-        state_values |= {f"p[{i}]": p[:, i] for i in range(self.p_size)}
-        blocks = [(self._channels[key], self._channels[key].layout.encode(values, k))
-                  for key, values in (("pose", pose_values), ("invariants", inv_values), ("state", state_values))]
-        add = self._writer.add_message
-        with _interrupts_deferred():
-            for i in range(k):
-                t, seq = int(ns[i]), int(steps[i])
-                for channel, rows in blocks:
-                    add(channel.id, t, rows[i].tobytes(), t, seq)
-        self.messages += 3 * k
+        inv_values |= {f"position[{i}]": values[name] for i, name in enumerate(self.invariant_names)}
+
+        def write():
+            for key, column in (("pose", pose_values), ("invariants", inv_values)):
+                channel = self._channels[key]
+                self._writer.add_messages(channel.id, ns, channel.layout.encode(column, k), steps)
+
+        self._guarded(write)
+        self.messages += 2 * k
 
     def write_points(self, key: str, t: float, xyz, rgb=None, step: int | None = None) -> None:
         """Log one point cloud (e.g. an ensemble) on ``/<suite>/<integrator>/<key>`` at simulation time ``t``.
 
         ``xyz`` (n, 3) is stored as float32 fields x, y, z; ``rgb`` (n, 3), integers in [0, 255] or
-        floats in [0, 1], as a uint32 field ``colors`` packed 0xRRGGBBAA (opaque).  Why: Rerun's (0.41 to 0.46)
-        PointCloud2 decoder makes ``Points3D:positions`` of x, y, z and passes every other field through
-        as a component ``Points3D:<name>`` (rerun-io/rerun,
+        floats in [0, 1], as two uint32 fields: ``colors`` packed 0xRRGGBBAA (opaque), which Rerun draws, and
+        ``rgba`` in PCL's packing (0xAARRGGBB: the bytes b, g, r, a), which PCL, RViz and Foxglove read.  Why
+        both: Rerun's (0.41 to 0.46) PointCloud2 decoder makes ``Points3D:positions`` of x, y, z and passes
+        every other field through as a component ``Points3D:<name>`` (rerun-io/rerun,
         ``crates/data_flow/re_mcap/src/parsers/ros2msg/sensor_msgs/point_cloud_2.rs``); it has no colour
-        decoding, so PCL's ``rgb``/``rgba`` fields (which RViz and Foxglove read) are not drawn, while a
-        field named ``colors`` lands on ``Points3D:colors``, an Rgba32 (u32 0xRRGGBBAA), and is drawn.
+        decoding, so only a field named ``colors`` lands on ``Points3D:colors`` (an Rgba32) and is drawn.
         The decoder takes the field list of a channel's first message for all of them, so the messages
         of one key are all coloured or all not.  ``step`` is the MCAP sequence number (0 if None).
         """
@@ -427,6 +593,7 @@ class RunLog:
         points["x"], points["y"], points["z"] = xyz32.T
         if colors is not None:
             points["colors"] = colors
+            points["rgba"] = (colors >> np.uint32(8)) | np.uint32(0xFF000000)
         ns = int(_time_ns(t))
         size = n * points.dtype.itemsize
         head = self._point_layouts[channel.colored].encode(
@@ -434,8 +601,7 @@ class RunLog:
              "data_length": [size]}, 1)[0]
         dense = bool(np.isfinite(xyz32).all())  # is_dense: no invalid (non-finite) points
         data = head.tobytes() + points.tobytes() + bytes([dense])
-        with _interrupts_deferred():
-            self._writer.add_message(channel.id, ns, data, ns, 0 if step is None else int(step))
+        self._guarded(lambda: self._writer.add_message(channel.id, ns, data, ns, 0 if step is None else int(step)))
         self.messages += 1
 
     def finish(self, status: str, metrics: dict | None = None) -> None:
@@ -446,67 +612,132 @@ class RunLog:
     def close(self) -> None:
         if self._closed:
             return
-        self._closed = True
+
+        def write():
+            self._writer.add_metadata(RUN_METADATA_END, dict(self._run))
+            self._writer.finish()
+
         try:
-            with _interrupts_deferred():
-                self._writer.add_metadata("geomint.run", self._run)
-                self._writer.finish()
+            self._guarded(write)
         finally:
+            self._closed = True
             self._file.close()
 
 
-def _open_reader(path):
+# ---- reading ----
+
+_RECORD_READERS = {Opcode.SCHEMA: Schema.read, Opcode.CHANNEL: Channel.read, Opcode.CHUNK: Chunk.read,
+                   Opcode.METADATA: Metadata.read, Opcode.STATISTICS: Statistics.read, Opcode.FOOTER: Footer.read}
+# A chunk may not claim to decompress to more than this many times its size (zstd reaches ~1000 on zeros).
+_MAX_CHUNK_RATIO = 1000
+
+
+@dataclass
+class _Scan:
+    """What a sequential read of a log found."""
+
+    schemas: dict = field(default_factory=dict)  # id -> Schema
+    channels: dict = field(default_factory=dict)  # id -> Channel
+    messages: list = field(default_factory=list)  # Message records, in file order
+    metadata: dict | None = None  # the last of the run's metadata records
+    statistics: Statistics | None = None
+    complete: bool = False  # the footer was reached: the writer closed the file
+
+
+def _scan(path) -> _Scan:
+    """Every complete record of the log, in file order; chunk CRCs checked; a torn end is tolerated (SIGKILL,
+    disk full: ``complete`` False), a corrupt middle is a LogError naming the file."""
     path = Path(path)
     if not path.is_file():
         raise LogError(f"{path}: no such file")
-    stream = open(path, "rb")  # noqa: SIM115 -- returned to the caller, who closes it
-    try:
-        head = stream.read(8)
-        if head != b"\x89MCAP0\r\n":
-            raise LogError(f"{path}: not an MCAP file")
-        stream.seek(0)
-        return stream, make_reader(stream)
-    except Exception:
-        stream.close()
-        raise
-
-
-def _run_metadata(path, reader) -> dict:
-    try:
-        for record in reader.iter_metadata():
-            if record.name == "geomint.run":
-                return dict(record.metadata)
-    except (McapError, struct.error, EOFError, ValueError) as exc:
-        raise LogError(f"{path}: truncated or corrupt MCAP ({exc})") from None
-    raise LogError(f"{path}: no geomint.run metadata (not a geomint run log)")
+    data = path.read_bytes()
+    if not data.startswith(_MAGIC):
+        raise LogError(f"{path}: not an MCAP file")
+    scan, pos, size = _Scan(), len(_MAGIC), len(data)
+    while pos + 9 <= size:
+        opcode, length = struct.unpack_from("<BQ", data, pos)
+        if pos + 9 + length > size:
+            break  # a record cut off by the end of the file
+        body = ReadDataStream(BytesIO(data[pos + 9:pos + 9 + length]))
+        pos += 9 + length
+        reader = _RECORD_READERS.get(opcode)
+        if opcode == Opcode.MESSAGE:
+            records = [Message.read(body, length)]
+        elif reader is None:
+            continue
+        else:
+            try:
+                record = reader(body)
+            except (McapError, struct.error, EOFError, ValueError, UnicodeDecodeError) as exc:
+                raise LogError(f"{path}: corrupt {Opcode(opcode).name.lower()} record ({exc})") from None
+            records = [record]
+            if isinstance(record, Chunk):
+                if record.uncompressed_size > _MAX_CHUNK_RATIO * max(len(record.data), 1) + 1024:
+                    raise LogError(f"{path}: corrupt chunk (claims {record.uncompressed_size} bytes from "
+                                   f"{len(record.data)})")
+                try:
+                    records = breakup_chunk(record, validate_crc=True)
+                except (McapError, struct.error, EOFError, ValueError) as exc:
+                    raise LogError(f"{path}: corrupt chunk ({type(exc).__name__}: {exc})") from None
+        for record in records:
+            if isinstance(record, Message):
+                scan.messages.append(record)
+            elif isinstance(record, Schema):
+                scan.schemas[record.id] = record
+            elif isinstance(record, Channel):
+                scan.channels[record.id] = record
+            elif isinstance(record, Metadata) and record.name in (RUN_METADATA, RUN_METADATA_END):
+                scan.metadata = dict(record.metadata)
+            elif isinstance(record, Statistics):
+                scan.statistics = record
+            elif isinstance(record, Footer):
+                scan.complete = True
+        if scan.complete:
+            break
+    if scan.metadata is None:
+        raise LogError(f"{path}: no geomint.run metadata (not a geomint run log)")
+    if scan.complete and scan.statistics is not None and scan.statistics.message_count != len(scan.messages):
+        raise LogError(f"{path}: corrupt: the summary counts {scan.statistics.message_count} messages, the file "
+                       f"holds {len(scan.messages)}")
+    return scan
 
 
 @dataclass
 class RunRecord(Tabular):
-    """A log read back: metadata and the decoded channels as arrays; as a table, one row per logged step
-    (step, t, the state's q and p components, the invariants)."""
+    """A log read back: metadata, the exact states of every logged step, the display channels and the point
+    clouds; as a table, one row per logged state (step, t, the q and p components)."""
 
     metadata: dict
-    steps: np.ndarray
+    steps: np.ndarray  # every step with an exact state
     times: np.ndarray
-    q: np.ndarray
-    p: np.ndarray
-    invariants: dict
-    positions: np.ndarray  # (k, n_bodies, 3) from the pose channel
+    q: np.ndarray  # (k, q_size)
+    p: np.ndarray  # (k, p_size)
+    display_steps: np.ndarray  # the steps of the pose and invariants channels
+    invariants: dict  # name -> values at display_steps
+    positions: np.ndarray  # (len(display_steps), n_bodies, 3) from the pose channel
     # key -> [(t, xyz (n, 3) float64 from float32, rgb (n, 3) uint8 or None)], one per PointCloud2 message
     point_clouds: dict = field(default_factory=dict)
+    complete: bool = True  # False: the writer never closed the file (killed, disk full); the rest is recovered
+    warm: np.ndarray = field(default_factory=lambda: np.zeros(0))  # the warm start after the last state (flat)
 
     def rows(self) -> list[dict]:
         return [{"step": int(self.steps[k]), "t": float(self.times[k]),
                  **{f"q{i}": float(x) for i, x in enumerate(self.q[k])},
-                 **{f"p{i}": float(x) for i, x in enumerate(self.p[k])},
-                 **{name: float(v[k]) for name, v in self.invariants.items()}} for k in range(len(self.steps))]
+                 **{f"p{i}": float(x) for i, x in enumerate(self.p[k])}} for k in range(len(self.steps))]
+
+    def state_at(self, step: int) -> tuple[np.ndarray, np.ndarray]:
+        """(q, p) logged at ``step`` (flattened), to restart from; KeyError if the log has no state there."""
+        where = np.flatnonzero(self.steps == step)
+        if not len(where):
+            raise KeyError(f"no state at step {step} in the log (it holds steps {self.steps.min()}..."
+                           f"{self.steps.max()})" if len(self.steps) else "the log holds no states")
+        return self.q[where[0]], self.p[where[0]]
 
 
 def _points(msg) -> tuple[float, np.ndarray, np.ndarray | None]:
     """(t, xyz, rgb) of a PointCloud2 as :meth:`RunLog.write_points` writes it (float32 x, y, z; uint32 colors)."""
     names = [f.name for f in msg.fields]
-    dtype = np.dtype({"names": names, "formats": ["<u4" if name == "colors" else "<f4" for name in names],
+    dtype = np.dtype({"names": names, "formats": ["<u4" if name in ("colors", "rgba") else "<f4" for name in names],
                       "offsets": [f.offset for f in msg.fields], "itemsize": msg.point_step})
     points = np.frombuffer(bytes(msg.data), dtype, count=msg.width * msg.height)
     xyz = np.stack([points["x"], points["y"], points["z"]], axis=1).astype(np.float64)
@@ -518,63 +749,68 @@ def _points(msg) -> tuple[float, np.ndarray, np.ndarray | None]:
 
 
 def read_run(path) -> RunRecord:
-    """Decode a run log with the ``mcap`` reader and ``mcap_ros2``'s decoder."""
+    """Decode a run log (format 2, or format 1); a file the writer never closed is read up to its torn end."""
     from mcap_ros2.decoder import DecoderFactory
 
-    stream, reader = _open_reader(path)
-    with stream:
-        meta = _run_metadata(path, reader)
-        stream.seek(0)
-        reader = make_reader(stream, decoder_factories=[DecoderFactory()])
-        states, invariants, poses, clouds = [], [], [], {}
-        try:
-            for schema, channel, _, msg in reader.iter_decoded_messages(log_time_order=False):
-                kind = channel.topic.rsplit("/", 1)[-1]
-                if schema.name == "sensor_msgs/msg/PointCloud2":
-                    clouds.setdefault(kind, []).append(_points(msg))
-                elif kind == "state":
-                    states.append((msg.step, msg.t, list(msg.q), list(msg.p)))
-                elif kind == "invariants":
-                    invariants.append(list(msg.position))
-                    names = list(msg.name)
-                elif kind == "pose":
-                    poses.append([[tr.transform.translation.x, tr.transform.translation.y,
-                                   tr.transform.translation.z] for tr in msg.transforms])
-        except (McapError, struct.error, EOFError, ValueError) as exc:
-            raise LogError(f"{path}: truncated or corrupt MCAP ({exc})") from None
-    if not states:
-        return RunRecord(meta, np.zeros(0, int), np.zeros(0), np.zeros((0, 0)), np.zeros((0, 0)), {},
-                         np.zeros((0, 0, 3)), clouds)
-    values = np.array(invariants)
-    return RunRecord(
-        meta,
-        np.array([s[0] for s in states]),
-        np.array([s[1] for s in states]),
-        np.array([s[2] for s in states]),
-        np.array([s[3] for s in states]),
-        {name: values[:, i] for i, name in enumerate(names)},
-        np.array(poses),
-        clouds,
-    )
+    scan = _scan(path)
+    factory, decoders = DecoderFactory(), {}
+    blocks, states, invariants, poses, clouds, names = [], [], [], [], {}, []
+    display_steps = []
+    try:
+        for message in scan.messages:
+            channel = scan.channels[message.channel_id]
+            schema = scan.schemas[channel.schema_id]
+            kind = channel.topic.rsplit("/", 1)[-1]
+            if schema.name == "geomint_msgs/msg/StateBlock":
+                blocks.append(decode_state_block(message.data))
+                continue
+            if schema.id not in decoders:
+                decoders[schema.id] = factory.decoder_for(channel.message_encoding, schema)
+            msg = decoders[schema.id](message.data)
+            if schema.name == "sensor_msgs/msg/PointCloud2":
+                clouds.setdefault(kind, []).append(_points(msg))
+            elif kind == "state":  # format 1: one state per message
+                states.append((msg.step, msg.t, list(msg.q), list(msg.p)))
+            elif kind == "invariants":
+                invariants.append(list(msg.position))
+                names = list(msg.name)
+                display_steps.append(message.sequence)
+            elif kind == "pose":
+                poses.append([[tr.transform.translation.x, tr.transform.translation.y,
+                               tr.transform.translation.z] for tr in msg.transforms])
+    except (KeyError, McapError, struct.error, EOFError, ValueError, IndexError) as exc:
+        raise LogError(f"{path}: corrupt message ({type(exc).__name__}: {exc})") from None
+    warm = np.zeros(0)
+    if blocks:
+        steps = np.concatenate([first + np.arange(len(q)) for first, _, q, _, _ in blocks])
+        times = np.concatenate([h * (first + np.arange(len(q))) for first, h, q, _, _ in blocks])
+        q, p, warm = np.concatenate([b[2] for b in blocks]), np.concatenate([b[3] for b in blocks]), blocks[-1][4]
+    elif states:
+        steps, times = np.array([s[0] for s in states]), np.array([s[1] for s in states])
+        q, p = np.array([s[2] for s in states]), np.array([s[3] for s in states])
+    else:
+        steps, times, q, p = np.zeros(0, int), np.zeros(0), np.zeros((0, 0)), np.zeros((0, 0))
+    values = np.array(invariants).reshape(len(invariants), len(names))
+    return RunRecord(scan.metadata, steps, times, q, p, np.array(display_steps, dtype=int),
+                     {name: values[:, i] for i, name in enumerate(names)},
+                     np.array(poses).reshape(len(poses), -1, 3) if poses else np.zeros((0, 0, 3)), clouds,
+                     scan.complete, warm)
 
 
 def inspect_log(path) -> dict:
-    """Channels with message counts, time range, run metadata (final metrics included)."""
-    stream, reader = _open_reader(path)
-    with stream:
-        meta = _run_metadata(path, reader)
-        try:
-            summary = reader.get_summary()
-        except (McapError, struct.error, EOFError, ValueError) as exc:
-            raise LogError(f"{path}: truncated or corrupt MCAP ({exc})") from None
-    if summary is None or summary.statistics is None:
-        raise LogError(f"{path}: MCAP has no summary (was the writer closed?)")
-    stats = summary.statistics
-    channels = [{"topic": ch.topic, "schema": summary.schemas[ch.schema_id].name,
-                 "messages": stats.channel_message_counts.get(cid, 0)} for cid, ch in summary.channels.items()]
+    """Channels with message counts, time range, run metadata (final metrics included), whether it is complete."""
+    scan = _scan(path)
+    counts = {cid: 0 for cid in scan.channels}
+    for message in scan.messages:
+        counts[message.channel_id] += 1
+    times = [m.log_time for m in scan.messages]
+    channels = [{"topic": ch.topic, "schema": scan.schemas[ch.schema_id].name, "messages": counts[cid]}
+                for cid, ch in scan.channels.items()]
+    meta = scan.metadata
     return {
-        "file": str(path), "channels": channels, "messages": stats.message_count,
-        "time_range_s": [stats.message_start_time / 1e9, stats.message_end_time / 1e9],
+        "file": str(path), "channels": channels, "messages": len(scan.messages),
+        "time_range_s": [min(times) / 1e9, max(times) / 1e9] if times else [0.0, 0.0],
+        "complete": scan.complete,
         "run": {k: v for k, v in meta.items() if k != "metrics"},
         "metrics": json.loads(meta["metrics"]) if "metrics" in meta else None,
     }

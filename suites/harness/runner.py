@@ -23,12 +23,14 @@ from __future__ import annotations
 import contextlib
 import json
 import math
+import os
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from datetime import UTC, datetime
 from pathlib import Path
 
+import jax
 import numpy as np
 
 import integrators
@@ -36,8 +38,8 @@ import suites
 from integrators import ConvergenceError
 from integrators.integrate import clear_compiled
 from suites import metrics as _metrics
-from suites.base import EnsembleSuite, Suite, SuiteSpec
-from suites.harness.log_mcap import LogError, RunLog, read_run
+from suites.base import EnsembleSuite, Suite, SuiteSpec, TrajectorySuite
+from suites.harness.log_mcap import DISPLAY_BUDGET, LogError, RunLog, display_stride, read_run
 from suites.harness.tables import Tabular
 
 
@@ -58,6 +60,7 @@ class Result(Tabular):
     error: str | None = None
     trajectory: integrators.Trajectory | None = None
     log_path: Path | None = None
+    picture_path: Path | None = None  # an ensemble suite's picture beside its log
 
     def rows(self) -> list[dict]:
         if self.times is None:
@@ -130,29 +133,46 @@ def prepare(suite: Suite, name: str, h: float | None = None, n_steps: int | None
     method = integrators.get(name, **options)
     h = suite.h if h is None else float(h)
     n_steps = suite.n_steps if n_steps is None else int(n_steps)
+    if isinstance(suite, TrajectorySuite):
+        check_memory(suite, n_steps)
     return Run(suite, name, method, suite.problem_for(method), options, h, n_steps)
 
 
-def _open_log(run: Run, log_dir, log_every: int, *, q_size: int, p_size: int, invariant_names, pose,
-              n_bodies: int = 1, point_clouds=()) -> tuple[RunLog, Path]:
-    path = log_path(log_dir, run.suite, run.name, run.h)
+def check_memory(suite: Suite, n_steps: int) -> None:
+    """A trajectory of ``n_steps`` is kept whole with its per-step metrics (about 4 copies of the states):
+    ValueError with the estimate when that exceeds half the machine's memory."""
+    if not isinstance(suite, TrajectorySuite):
+        return
+    size = sum(np.asarray(x).size for x in suite.state0)
+    need = 4 * 8 * (n_steps + 1) * size
+    total = os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
+    if need > total / 2:
+        raise ValueError(f"`steps` = {n_steps}: the run would keep about {need / 2**30:.1f} GiB of states and metrics, "
+                         f"more than half of this machine's {total / 2**30:.1f} GiB; log fewer steps per run")
+
+
+def _open_log(run: Run, log_dir, *, q_size: int, p_size: int, invariant_names, pose, display_stride: int,
+              display_budget: int | None = None, n_bodies: int = 1, point_clouds=()) -> RunLog:
     metadata = {"params": run.suite.params, "options": run.options, "h": repr(run.h), "steps": str(run.n_steps),
                 "reference": run.suite.reference_provenance}
     plugins = {kind: source for kind, source in (("integrator", integrators.registry.PLUGINS.get(run.name)),
                                                  ("suite", suites.PLUGINS.get(run.suite.name))) if source}
     if plugins:  # what a replay must install
         metadata["plugins"] = plugins
-    return RunLog(path, suite=run.suite.name, integrator=run.name, run=metadata, q_size=q_size, p_size=p_size,
-                  invariant_names=invariant_names, n_bodies=n_bodies, pose=pose, log_every=log_every,
-                  point_clouds=point_clouds), path
+    return RunLog(log_path(log_dir, run.suite, run.name, run.h), suite=run.suite.name, integrator=run.name,
+                  run=metadata, q_size=q_size, p_size=p_size, invariant_names=invariant_names, n_bodies=n_bodies,
+                  pose=pose, display_stride=display_stride, display_budget=display_budget,
+                  state_block_steps=LOG_SEGMENT_STEPS, point_clouds=point_clouds)
 
 
 def run_one(suite: Suite, name: str, h: float | None = None, n_steps: int | None = None,
-            options: dict | None = None, log_dir=None, log_every: int = 1, progress: Callable | None = None) -> Result:
+            options: dict | None = None, log_dir=None, log_every: int | None = None,
+            progress: Callable | None = None) -> Result:
     """Run ``suite`` with the registered integrator ``name``; never raises on non-convergence.
 
-    With ``log_dir`` the run is logged to a new MCAP there as it goes (suites/harness/log_mcap.py).
-    ``progress(done, total)`` is called as segments or frames finish.
+    With ``log_dir`` the run is logged to a new MCAP there as it goes (suites/harness/log_mcap.py): the exact
+    states block by block, the display channels at a stride of ``log_every`` steps (default: within the display
+    budget).  ``progress(done, total)`` is called as segments or frames finish.
     """
     run = prepare(suite, name, h, n_steps, options)
     if isinstance(suite, EnsembleSuite):
@@ -160,22 +180,52 @@ def run_one(suite: Suite, name: str, h: float | None = None, n_steps: int | None
     return _run_trajectory(run, log_dir, log_every, progress)
 
 
-def _run_trajectory(run: Run, log_dir, log_every: int, progress) -> Result:
+def flat_warm(warm) -> np.ndarray:
+    """A carry's warm start as one float64 array (its leaves, flattened in order), for the log."""
+    leaves = jax.tree_util.tree_leaves(warm)
+    return np.concatenate([np.ravel(np.asarray(x, dtype=np.float64)) for x in leaves]) if leaves else np.zeros(0)
+
+
+def unflat_warm(template, flat: np.ndarray):
+    """The warm start of :func:`flat_warm`'s array, shaped like ``template`` (the method's own, from ``init``)."""
+    leaves, tree = jax.tree_util.tree_flatten(template)
+    sizes = [np.size(x) for x in leaves]
+    if sum(sizes) != len(flat):
+        raise ValueError(f"the logged warm start has {len(flat)} values, the method's has {sum(sizes)}")
+    parts = np.split(np.asarray(flat), np.cumsum(sizes)[:-1]) if leaves else []
+    return jax.tree_util.tree_unflatten(tree, [part.reshape(np.shape(x)).astype(np.asarray(x).dtype)
+                                               for part, x in zip(parts, leaves)])
+
+
+def _display(log: RunLog, run: Run, blocks: list) -> None:
+    """The display channels of the states finished so far (an interrupted or failed run)."""
+    if blocks:
+        times, q, p = (np.concatenate([b[i] for b in blocks]) for i in (1, 2, 3))
+        per_step, _ = run.suite.metrics(times, q, p)
+        log.write_display(np.arange(len(times)), times, q, p, per_step)
+
+
+def _run_trajectory(run: Run, log_dir, log_every: int | None, progress) -> Result:
     suite = run.suite
     result = Result(run.name, run.options, run.h, run.n_steps)
-    log = contextlib.nullcontext()
+    log, blocks = contextlib.nullcontext(), []
     if log_dir is not None:
         q0, p0 = (np.asarray(x) for x in suite.state0)
         names = list(run.block_metrics(np.zeros(0), np.zeros((0, *q0.shape)), np.zeros((0, *p0.shape))))
         n_bodies = suite.pose(q0[None])[0].shape[1] if suite.pose else 1
-        log, result.log_path = _open_log(run, log_dir, log_every, q_size=q0.size, p_size=p0.size,
-                                         invariant_names=names, pose=suite.pose, n_bodies=n_bodies)
+        log = _open_log(run, log_dir, q_size=q0.size, p_size=p0.size, invariant_names=names, pose=suite.pose,
+                        n_bodies=n_bodies, display_budget=DISPLAY_BUDGET,
+                        display_stride=display_stride(run.n_steps) if log_every is None else log_every)
+        result.log_path = log.path
 
-    def on_segment(first, times, q, p):
+    def on_segment(first, times, q, p, warm):
+        blocks.append((first, times, q, p))
         if log_dir is not None:
-            log.write_steps(np.arange(first, first + len(times)), times, q, p, run.block_metrics(times, q, p))
+            log.write_states(first, run.h, q, p, flat_warm(warm))
         if progress:
             progress(first + len(times) - 1, run.n_steps)
+        if log_dir is not None:
+            log.check_interrupt()
 
     segmented = log_dir is not None or progress is not None
     with log:
@@ -185,11 +235,17 @@ def _run_trajectory(run: Run, log_dir, log_every: int, progress) -> Result:
         except ConvergenceError as exc:
             result.error = str(exc)
             if log_dir is not None:
+                _display(log, run, blocks)
                 log.finish(f"failed: {exc}")
             return result
+        except (Exception, KeyboardInterrupt):
+            if log_dir is not None:
+                _display(log, run, blocks)
+            raise
         result.per_step, result.metrics = run.evaluate(traj)
         result.times = traj.times
         if log_dir is not None:
+            log.write_display(np.arange(run.n_steps + 1), traj.times, traj.q, traj.p, result.per_step)
             log.finish("ok", {k: _finite_or_none(v) for k, v in result.metrics.items()})
     result.wall_time_s, result.compile_time_s = traj.wall_time_s, traj.compile_time_s
     result.trajectory = traj
@@ -197,16 +253,18 @@ def _run_trajectory(run: Run, log_dir, log_every: int, progress) -> Result:
 
 
 def _run_ensemble(run: Run, log_dir, progress) -> Result:
-    """The ensemble's frames, their metrics and the log (one record per frame, and its point clouds)."""
+    """The ensemble's frames, their metrics and the log (per frame a state block, the display channels and the
+    point clouds)."""
     suite = run.suite
     result = Result(run.name, run.options, run.h, run.n_steps)
     frames = suite.frames(run.method, run.h, run.n_steps)  # checks the setting before any work
     total = suite.n_frames(run.n_steps)
     log = contextlib.nullcontext()
     if log_dir is not None:
-        log, result.log_path = _open_log(run, log_dir, 1, q_size=suite.state_sizes[0], p_size=suite.state_sizes[1],
-                                         invariant_names=suite.frame_metrics, pose=suite.pose,
-                                         point_clouds=suite.point_clouds)
+        log = _open_log(run, log_dir, q_size=suite.state_sizes[0], p_size=suite.state_sizes[1],
+                        invariant_names=suite.frame_metrics, pose=suite.pose, display_stride=1,
+                        point_clouds=suite.point_clouds)
+        result.log_path = log.path
     done, start = [], time.perf_counter()
     # the log closes on any exit (an interrupt marks it so), after every finished frame has been written
     with log:
@@ -214,12 +272,16 @@ def _run_ensemble(run: Run, log_dir, progress) -> Result:
             for frame in frames:
                 done.append(frame)
                 if log_dir is not None:
-                    log.write_steps(np.array([frame.step]), np.array([frame.t]), frame.q[None], frame.p[None],
-                                    {k: np.array([frame.metrics[k]]) for k in suite.frame_metrics})
+                    step, t = np.array([frame.step]), np.array([frame.t])
+                    log.write_states(frame.step, run.h, frame.q[None], frame.p[None])
+                    log.write_display(step, t, frame.q[None], frame.p[None],
+                                      {k: np.array([frame.metrics[k]]) for k in suite.frame_metrics})
                     for key, (xyz, rgb) in frame.points.items():
                         log.write_points(key, frame.t, xyz, rgb, step=frame.step)
                 if progress:
                     progress(len(done), total)
+                if log_dir is not None:
+                    log.check_interrupt()
         except ConvergenceError as exc:
             result.error = str(exc)
             if log_dir is not None:
@@ -232,13 +294,13 @@ def _run_ensemble(run: Run, log_dir, progress) -> Result:
         if log_dir is not None:
             log.finish("ok", {k: _finite_or_none(v) for k, v in result.metrics.items()})
     if log_dir is not None and suite.picture is not None:
-        suite.picture(done, result.log_path.with_name(result.log_path.stem + "-picture.png"),
-                      f"{suite.name} {suite.params}, {run.name}, h = {run.h:g}")
+        result.picture_path = result.log_path.with_name(result.log_path.stem + "-picture.png")
+        suite.picture(done, result.picture_path, f"{suite.name} {suite.params}, {run.name}, h = {run.h:g}")
     return result
 
 
 def run_suite(suite: Suite, names=None, h=None, n_steps=None, progress: Callable | None = None,
-              log_dir=None, log_every: int = 1) -> list[Result]:
+              log_dir=None, log_every: int | None = None) -> list[Result]:
     """Every integrator in ``names`` (default: the suite's set) on ``suite``; one log per run.
     ``progress(name, done, total)`` follows each run."""
     results = []
@@ -294,7 +356,7 @@ def _suite(suite, params: dict | None, **setting) -> Suite:
     return suite
 
 
-def run(suite, integrators=None, h=None, steps=None, params=None, log_dir=None, log_every: int = 1) -> Results:
+def run(suite, integrators=None, h=None, steps=None, params=None, log_dir=None, log_every: int | None = None) -> Results:
     """The Python API's run (``suites.run``): every integrator on the suite."""
     built = _suite(suite, params)
     names = [integrators] if isinstance(integrators, str) else integrators
@@ -338,7 +400,7 @@ class Study(Tabular):
         }
 
 
-def _final_error(suite: Suite, name: str, h: float, n_steps: int, log_dir=None, log_every=1):
+def _final_error(suite: Suite, name: str, h: float, n_steps: int, log_dir=None, log_every=None):
     result = run_one(suite, name, h, n_steps, log_dir=log_dir, log_every=log_every)
     if result.error:
         return float("nan"), None
@@ -346,7 +408,7 @@ def _final_error(suite: Suite, name: str, h: float, n_steps: int, log_dir=None, 
 
 
 def converge_h(spec: SuiteSpec, params: dict, name: str, h0: float | None = None, halvings: int = 6,
-               progress: Callable | None = None, log_dir=None, log_every: int = 1) -> Study:
+               progress: Callable | None = None, log_dir=None, log_every: int | None = None) -> Study:
     """Fixed method, h = h0 / 2^k for k = 0..halvings over the spec's span, the suite's error metric at its end.
 
     ``h0`` defaults to the spec's choice for the method's order."""
@@ -374,7 +436,7 @@ def converge_h(spec: SuiteSpec, params: dict, name: str, h0: float | None = None
 
 
 def converge_nodes(spec: SuiteSpec, params: dict, family: str, counts=None, progress: Callable | None = None,
-                   h: float | None = None, n_steps: int | None = None, log_dir=None, log_every: int = 1) -> Study:
+                   h: float | None = None, n_steps: int | None = None, log_dir=None, log_every: int | None = None) -> Study:
     """Fixed h and steps (default: the spec's nodes study), every node count n in ``counts`` of a spectral family."""
     fam = integrators.FAMILIES.get(family)
     if fam is None or not fam.varies_nodes:
@@ -408,39 +470,138 @@ class Replay:
     logged_by: str  # the geomint version and commit that wrote the log
 
 
-def replay_log(path) -> Replay:
-    """Run a logged run again from its metadata and compare with its exact-state channel, bit for bit.
-
-    An interrupted or failed run is re-run up to its last logged step.
-    """
-    record = read_run(path)
-    meta = record.metadata
+def _logged_setting(path, meta: dict):
+    """(suite, integrator name, h, steps, options) of a log's metadata, each checked; LogError naming the field."""
     try:
         spec = suites.spec(meta["suite"])
         suite = spec.build(json.loads(meta["params"]))
-        h, steps, options = float(meta["h"]), int(meta["steps"]), json.loads(meta["options"])
         name = meta["integrator"]
         integrators.get(name)
-    except (KeyError, ValueError) as exc:
+    except (KeyError, ValueError, TypeError) as exc:
         message = exc.args[0] if exc.args else repr(exc)
         if "plugins" in meta:
             plugins = json.loads(meta["plugins"])
             needed = "; ".join(f"{kind} from {source}" for kind, source in plugins.items())
             raise LogError(f"{path}: the run used plug-ins ({needed}); install them to replay it ({message})") from None
         raise LogError(f"{path}: geomint.run metadata incomplete or unknown ({message})") from None
+    try:
+        h, steps, options = float(meta["h"]), int(meta["steps"]), json.loads(meta["options"])
+    except (KeyError, ValueError, TypeError) as exc:
+        raise LogError(f"{path}: geomint.run metadata: bad h, steps or options ({exc})") from None
+    if not (math.isfinite(h) and h > 0) or steps < 1 or not isinstance(options, dict):
+        raise LogError(f"{path}: geomint.run metadata: h = {meta['h']!r}, steps = {meta['steps']!r}, options = "
+                       f"{meta['options']!r} are not a setting (h > 0, steps >= 1, options an object)")
+    return suite, name, h, steps, options
+
+
+def _check_logged_steps(path, record, meta: dict, steps: int) -> int:
+    """The last step to replay to: the logged steps must be the run's (contiguous from 0 in format 2, every
+    ``log_every``-th in format 1; all of them when the run ended ok), else a LogError saying what is missing."""
+    logged = record.steps
+    stride = int(meta.get("log_every", "1")) if meta.get("log_format", "1") == "1" else 1
+    last = int(logged.max())
+    if not np.array_equal(logged, np.arange(0, last + 1, stride)):
+        gaps = np.setdiff1d(np.arange(0, last + 1, stride), logged)
+        raise LogError(f"{path}: the logged states are not the run's: {len(gaps)} missing or out of order "
+                       f"(first {int(gaps[0]) if len(gaps) else '?'}); nothing to compare them with")
+    if meta.get("status") == "ok" and last != steps - steps % stride:
+        raise LogError(f"{path}: the run ended ok after {steps} steps but its log holds states to step {last} only")
+    if last > steps:
+        raise LogError(f"{path}: the log holds states past its {steps} steps")
+    return last
+
+
+def replay_log(path) -> Replay:
+    """Run a logged run again from its metadata and compare with its exact states, every logged step, bit for bit.
+
+    An interrupted or failed run is re-run up to its last logged step.  The metadata and the logged steps are
+    checked first (an edited or foreign log is a LogError, never "identical").
+    """
+    record = read_run(path)
+    meta = record.metadata
+    suite, name, h, steps, options = _logged_setting(path, meta)
     if isinstance(suite, EnsembleSuite):
         raise LogError(f"{path}: this {meta['suite']} log holds an ensemble's density frames, not one trajectory; "
                        f"run it again with `geomint run {meta['suite']}` and the logged params")
     if len(record.steps) == 0:
         raise LogError(f"{path}: the log holds no states to compare")
-    last = int(record.steps.max())
+    last = _check_logged_steps(path, record, meta, steps)
+    check_memory(suite, steps)
     result = run_one(suite, name, h, max(last, 1) if meta.get("status") != "ok" else steps, options)
     if result.error:
         raise LogError(f"{path}: the replayed run failed: {result.error}")
     k = len(record.steps)  # the log holds flattened configurations and momenta
     q_new = result.trajectory.q[record.steps].reshape(k, -1)
     p_new = result.trajectory.p[record.steps].reshape(k, -1)
+    if q_new.shape != record.q.shape or p_new.shape != record.p.shape:
+        raise LogError(f"{path}: the logged states have sizes {record.q.shape[1]}, {record.p.shape[1]}; the suite's "
+                       f"are {q_new.shape[1]}, {p_new.shape[1]}")
     diff = max(float(np.max(np.abs(q_new - record.q))), float(np.max(np.abs(p_new - record.p))))
     identical = np.array_equal(q_new, record.q) and np.array_equal(p_new, record.p)
     logged_by = f"geomint {meta.get('geomint_version', '?')} at commit {meta.get('git_commit') or '?'}"
     return Replay(Path(path), len(record.steps), diff, identical, logged_by)
+
+
+def resume_log(path, log_dir=None, progress: Callable | None = None) -> Result:
+    """Continue an interrupted run from its log's last complete block, into a new log holding the whole run
+    (``<log>-resumed.mcap`` beside it, or in ``log_dir``): states bit-identical to a run never interrupted."""
+    record = read_run(path)
+    meta = record.metadata
+    suite, name, h, steps, options = _logged_setting(path, meta)
+    if isinstance(suite, EnsembleSuite):
+        raise LogError(f"{path}: an ensemble's log holds density frames, not a state to continue from")
+    if meta.get("log_format", "1") == "1":
+        raise LogError(f"{path}: a log of format 1 holds no warm starts to continue from; replay it instead")
+    if meta.get("status") == "ok":
+        raise LogError(f"{path}: the run finished (status ok): nothing to resume")
+    if str(meta.get("status", "")).startswith("failed"):
+        raise LogError(f"{path}: the run failed ({meta['status']}); resuming would fail the same way")
+    if len(record.steps) == 0:
+        raise LogError(f"{path}: the log holds no state to continue from")
+    last = _check_logged_steps(path, record, meta, steps)
+    run = prepare(suite, name, h, steps, options)
+    q_logged, p_logged = (x.reshape(len(x), *np.shape(x0)) for x, x0 in zip((record.q, record.p), suite.state0))
+    state = (q_logged[-1], p_logged[-1])
+    warm = unflat_warm(run.method.init(run.problem, state, h).warm, record.warm)
+    result = Result(name, run.options, h, steps)
+    target = Path(log_dir) if log_dir is not None else Path(path).parent
+    q0, p0 = (np.asarray(x) for x in suite.state0)
+    names = list(run.block_metrics(np.zeros(0), np.zeros((0, *q0.shape)), np.zeros((0, *p0.shape))))
+    log = RunLog(target / f"{Path(path).stem}-resumed.mcap", suite=suite.name, integrator=name,
+                 run={k: meta[k] for k in ("params", "options", "h", "steps", "reference", "plugins") if k in meta}
+                 | {"resumed_from": str(path)},
+                 q_size=q0.size, p_size=p0.size, invariant_names=names, pose=suite.pose,
+                 n_bodies=suite.pose(q0[None])[0].shape[1] if suite.pose else 1,
+                 display_stride=int(meta.get("display_stride") or display_stride(steps)), display_budget=DISPLAY_BUDGET,
+                 state_block_steps=LOG_SEGMENT_STEPS)
+    result.log_path = log.path
+    blocks = [(0, record.times, q_logged, p_logged)]
+
+    def on_segment(first, times, q, p, warm):
+        if first > last:  # the first call repeats the state the log ends with
+            blocks.append((first, times, q, p))
+            log.write_states(first, h, q, p, flat_warm(warm))
+        if progress:
+            progress(first + len(times) - 1, steps)
+        log.check_interrupt()
+
+    with log:
+        log.write_states(0, h, q_logged, p_logged, record.warm)
+        try:
+            if last < steps:
+                integrators.integrate(run.method, run.problem, state, h, steps - last, segment_steps=LOG_SEGMENT_STEPS,
+                                      on_segment=on_segment, first_step=last, warm=warm)
+        except ConvergenceError as exc:
+            result.error = str(exc)
+            _display(log, run, blocks)
+            log.finish(f"failed: {exc}")
+            return result
+        except (Exception, KeyboardInterrupt):
+            _display(log, run, blocks)
+            raise
+        times, q, p = (np.concatenate([b[i] for b in blocks]) for i in (1, 2, 3))
+        result.per_step, result.metrics = suite.metrics(times, q, p)
+        result.times = times
+        log.write_display(np.arange(len(times)), times, q, p, result.per_step)
+        log.finish("ok", {k: _finite_or_none(v) for k, v in result.metrics.items()})
+    return result

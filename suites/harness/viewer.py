@@ -29,9 +29,12 @@ import subprocess
 import sys
 from pathlib import Path
 
-from suites.harness.log_mcap import LogError, inspect_log
+import numpy as np
 
-__all__ = ["TIMELINE", "application_id", "convert", "make_blueprint", "rerun_executable", "viewer_env"]
+from suites.harness.log_mcap import LogError, inspect_log, read_run
+
+__all__ = ["TIMELINE", "application_id", "convert", "make_blueprint", "open_viewer", "rerun_executable", "viewer_command",
+           "viewer_env"]
 
 TIMELINE = "message_log_time"
 
@@ -49,23 +52,25 @@ def application_id(suite: str, integrator: str) -> str:
     return f"geomint-{suite}-{integrator}".replace(".", "_")
 
 
-def make_blueprint(prefix: str, invariant_names, point_clouds=()):
-    """3D view of ``<prefix>/pose`` and of ``<prefix>/<key>`` for each key of ``point_clouds``, and one plot
-    per invariant of ``<prefix>/invariants/position``."""
+def make_blueprint(prefix: str, invariant_names, point_clouds=(), extent: float = 1.0):
+    """3D view of ``<prefix>/pose`` (every body's axes and the trail of its past positions) and of
+    ``<prefix>/<key>`` for each key of ``point_clouds``, its eye placed to see positions up to ``extent`` from
+    the origin, and one plot per invariant of ``<prefix>/invariants/position``."""
     rr = _rerun()
     rrb = rr.blueprint
     pose, invariants = f"{prefix}/pose", f"{prefix}/invariants/position"
     clouds = [f"{prefix}/{key}" for key in point_clouds]
     mapping, source = rrb.encodings.VisualizerComponentMapping, rrb.encodings.ComponentSourceKind
-    trail = rr.Points3D(positions=[], radii=0.01, colors=[255, 200, 0]).visualizer(
+    trail = rr.Points3D(positions=[], radii=0.01 * extent, colors=[255, 200, 0]).visualizer(
         mappings=[mapping(target="Points3D:positions", source_kind=source.SourceComponent,
                           source_component="Transform3D:translation")])
     orbit = rrb.Spatial3DView(
         name="orbit", origin="/", contents=[pose, *clouds],
         spatial_information=rrb.SpatialInformation(target_frame="world"),
-        eye_controls=rrb.EyeControls3D(position=[0.0, -3.0, 2.5], look_target=[0.0, 0.0, 0.0], eye_up=[0, 0, 1]),
+        eye_controls=rrb.EyeControls3D(position=[0.0, -2.2 * extent, 1.8 * extent], look_target=[0.0, 0.0, 0.0],
+                                       eye_up=[0, 0, 1]),
         overrides={pose: [
-            rr.TransformAxes3D(axis_length=0.2, show_frame=True).visualizer(),
+            rr.TransformAxes3D(axis_length=0.2 * extent, show_frame=True).visualizer(),
             trail,
             rrb.VisibleTimeRanges(rrb.VisibleTimeRange(TIMELINE, start=rrb.TimeRangeBoundary.infinite(),
                                                        end=rrb.TimeRangeBoundary.cursor_relative())),
@@ -95,23 +100,12 @@ def convert(log_path, rrd_path=None) -> tuple[Path, Path]:
     rrd.parent.mkdir(parents=True, exist_ok=True)
     rr.chunk.McapReader(str(log_path), timeline_type="duration_ns").stream().write_rrd(
         str(rrd), application_id=app, recording_id=Path(log_path).stem)
-    names = _invariant_names(log_path)
+    record = read_run(log_path)
     clouds = [c["topic"].removeprefix(prefix + "/") for c in info["channels"]
               if c["schema"] == "sensor_msgs/msg/PointCloud2" and c["topic"].startswith(prefix + "/")]
-    make_blueprint(prefix, names, clouds).save(app, str(rbl))
+    extent = float(np.nanmax(np.linalg.norm(record.positions, axis=-1), initial=0.0)) or 1.0
+    make_blueprint(prefix, list(record.invariants), clouds, extent).save(app, str(rbl))
     return rrd, rbl
-
-
-def _invariant_names(log_path) -> list[str]:
-    from mcap.reader import make_reader
-    from mcap_ros2.decoder import DecoderFactory
-
-    with open(log_path, "rb") as stream:
-        reader = make_reader(stream, decoder_factories=[DecoderFactory()])
-        for _, channel, _, msg in reader.iter_decoded_messages(log_time_order=False):
-            if channel.topic.endswith("/invariants"):
-                return list(msg.name)
-    return []
 
 
 def rerun_executable() -> str:
@@ -131,6 +125,16 @@ def viewer_env() -> dict:
     return env
 
 
-def open_viewer(rrd: Path, rbl: Path) -> int:
-    """Open the native viewer on the recording and its blueprint; returns the viewer's exit code."""
-    return subprocess.call([rerun_executable(), str(rrd), str(rbl)], env=viewer_env())
+def viewer_command(rrd: Path, rbl: Path, web_port: int | None = None) -> list[str]:
+    """The viewer on the recording and its blueprint, its servers on the loopback address only; with
+    ``web_port``, Rerun's web viewer served at http://127.0.0.1:<web_port> (for a browser, a remote session
+    through an SSH tunnel, or a notebook's IFrame)."""
+    command = [rerun_executable(), "--bind", "127.0.0.1"]
+    if web_port is not None:
+        command += ["--web-viewer", "--web-viewer-port", str(web_port)]
+    return [*command, str(rrd), str(rbl)]
+
+
+def open_viewer(rrd: Path, rbl: Path, web_port: int | None = None) -> int:
+    """Run the viewer (:func:`viewer_command`) until it is closed; returns its exit code."""
+    return subprocess.call(viewer_command(rrd, rbl, web_port), env=viewer_env())

@@ -90,8 +90,9 @@ def colours(densities) -> np.ndarray:
     return np.clip(np.stack([1 - c[1] - c[2], 1 - c[0] - c[2], 1 - c[0] - c[1]], -1), 0.0, 1.0)
 
 
-def write_png(path, frames, times, title: str = "") -> None:
-    """One row of spheres, one per frame: ``frames`` are RGB arrays on ``sphere_grid``'s (n_lat, n_lon)."""
+def write_png(path, frames, times, title: str = "", key=()) -> None:
+    """One row of spheres, one per frame: ``frames`` are RGB arrays on ``sphere_grid``'s (n_lat, n_lon); ``key``
+    pairs (label, RGB in 0..255) for the colour key below them."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -112,5 +113,10 @@ def write_png(path, frames, times, title: str = "") -> None:
         ax.set_title(f"t = {t:g}", fontsize=9)
     if title:
         fig.suptitle(title, fontsize=10)
+    if key:
+        from matplotlib.patches import Patch
+
+        fig.legend(handles=[Patch(color=np.asarray(rgb) / 255, label=label) for label, rgb in key],
+                   loc="lower center", ncol=len(key), fontsize=8, frameon=False)
     fig.savefig(path, dpi=90, bbox_inches="tight")
     plt.close(fig)

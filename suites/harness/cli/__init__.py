@@ -32,7 +32,7 @@ import sys
 from suites.base import MissingExtra
 from suites.harness.cli import benchmarks, listing, logs, runs, studies
 from suites.harness.cli.common import UsageError, enable_compile_cache, err
-from suites.harness.log_mcap import LogError
+from suites.harness.log_mcap import Interrupted, LogError
 
 COMMAND_GROUPS = (listing, runs, studies, benchmarks, logs)
 
@@ -56,6 +56,9 @@ def main(argv=None) -> int:
     except (UsageError, ValueError, TypeError, LogError, MissingExtra) as exc:
         print(f"geomint: {exc}", file=sys.stderr)  # one line, unwrapped
         return 2
+    except Interrupted as exc:
+        print(f"geomint: {exc}; the log keeps every finished block", file=sys.stderr)
+        return 128 + exc.signum
     except KeyboardInterrupt:
         err.print("interrupted")
         return 130

@@ -10,9 +10,11 @@ import json
 import math
 import os
 import sys
+from contextlib import contextmanager
 from pathlib import Path
 
 from rich.console import Console
+from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 
 # Tables fit the terminal's width; piped, 100 columns (rich would take 80).
 out = Console(width=None if sys.stdout.isatty() else 100)
@@ -69,8 +71,24 @@ def print_progress(i: int, total: int, label: str) -> None:
     err.print(f"[dim][{i + 1}/{total}] {label}[/dim]")
 
 
+@contextmanager
+def progress_bars():
+    """progress(name, done, total) drawing one transient bar per integrator on stderr, with the time left."""
+    columns = (TextColumn("{task.description}"), BarColumn(), TextColumn("{task.completed}/{task.total}"),
+               TimeElapsedColumn(), TimeRemainingColumn())
+    with Progress(*columns, console=err, transient=True) as bars:
+        tasks = {}
+
+        def progress(name, done, total):
+            if name not in tasks:
+                tasks[name] = bars.add_task(name, total=total)
+            bars.update(tasks[name], completed=done, total=total)
+
+        yield progress
+
+
 def log_dir(args):
-    if args.log_every < 1:
+    if args.log_every is not None and args.log_every < 1:
         raise UsageError(f"--log-every must be >= 1, got {args.log_every}")
     return None if args.no_log else args.log
 
@@ -89,7 +107,9 @@ def log_parent() -> argparse.ArgumentParser:
     parent.add_argument("--log", default="logs", metavar="DIR", help="folder for the MCAP logs, one per run "
                                                                      "(default logs/)")
     parent.add_argument("--no-log", action="store_true", help="write no log")
-    parent.add_argument("--log-every", type=int, default=1, metavar="K", help="log every K-th step (default 1)")
+    parent.add_argument("--log-every", type=int, metavar="K",
+                        help="pose and invariants every K-th step (default: at most 10^4 points a channel; the exact "
+                             "state is logged at every step)")
     return parent
 
 

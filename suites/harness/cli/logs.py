@@ -6,7 +6,7 @@ import json
 
 from rich.table import Table
 
-from suites.harness.cli.common import err, fmt, out
+from suites.harness.cli.common import err, fmt, out, progress_bars
 
 
 def register(sub) -> None:
@@ -18,11 +18,19 @@ def register(sub) -> None:
     p = sub.add_parser("view", help="convert a run log to a Rerun recording with a blueprint and open the viewer")
     p.add_argument("log", metavar="LOG.mcap")
     p.add_argument("--rrd", metavar="OUT.rrd", help="only write the recording (and OUT.rbl beside it); open nothing")
+    p.add_argument("--web", action="store_true",
+                   help="serve Rerun's web viewer on http://127.0.0.1:PORT instead of opening the native one")
+    p.add_argument("--web-port", type=int, default=9090, metavar="PORT", help="the web viewer's port (default 9090)")
     p.set_defaults(func=cmd_view)
 
     p = sub.add_parser("replay", help="run a logged run again and check it is bit-identical to the log")
     p.add_argument("log", metavar="LOG.mcap")
     p.set_defaults(func=cmd_replay)
+
+    p = sub.add_parser("resume", help="continue an interrupted run from its log, into <log>-resumed.mcap")
+    p.add_argument("log", metavar="LOG.mcap")
+    p.add_argument("--log", dest="log_dir", metavar="DIR", help="folder of the resumed log (default: the log's)")
+    p.set_defaults(func=cmd_resume)
 
 
 def cmd_inspect(args) -> int:
@@ -32,8 +40,9 @@ def cmd_inspect(args) -> int:
     if args.json:
         print(json.dumps(info, indent=2))
         return 0
+    state = "complete" if info["complete"] else "INCOMPLETE: never closed (killed, or the disk filled); recovered"
     table = Table(title=f"{info['file']}: {info['messages']} messages, t in "
-                        f"[{info['time_range_s'][0]:g}, {info['time_range_s'][1]:g}]")
+                        f"[{info['time_range_s'][0]:g}, {info['time_range_s'][1]:g}], {state}")
     for col in ("channel", "schema", "messages"):
         table.add_column(col)
     for ch in info["channels"]:
@@ -67,4 +76,18 @@ def cmd_view(args) -> int:
     err.print(f"wrote {rrd} and {rbl}")
     if args.rrd:
         return 0
-    return viewer.open_viewer(rrd, rbl)
+    if args.web:
+        err.print(f"serving the web viewer at http://127.0.0.1:{args.web_port} (Ctrl-C to stop)")
+    return viewer.open_viewer(rrd, rbl, args.web_port if args.web else None)
+
+
+def cmd_resume(args) -> int:
+    from suites.harness import runner
+
+    with progress_bars() as progress:
+        result = runner.resume_log(args.log, args.log_dir, progress=lambda done, total: progress("resume", done, total))
+    if result.error:
+        err.print(f"[red]the resumed run failed: {result.error}[/red]")
+        return 1
+    out.print(f"resumed to step {result.steps}: {result.log_path}", soft_wrap=True)
+    return 0

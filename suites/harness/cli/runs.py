@@ -3,9 +3,7 @@
 from __future__ import annotations
 
 import sys
-from contextlib import contextmanager
 
-from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 from rich.table import Table
 
 from suites.harness.cli.common import (
@@ -18,6 +16,7 @@ from suites.harness.cli.common import (
     log_parent,
     out,
     print_progress,
+    progress_bars,
     suite_params,
     suite_parent,
     suite_spec,
@@ -52,22 +51,6 @@ def register(sub) -> None:
     p.set_defaults(func=cmd_converge)
 
 
-@contextmanager
-def _progress_bars():
-    """progress(name, done, total) drawing one transient bar per integrator on stderr, with the time left."""
-    columns = (TextColumn("{task.description}"), BarColumn(), TextColumn("{task.completed}/{task.total}"),
-               TimeElapsedColumn(), TimeRemainingColumn())
-    with Progress(*columns, console=err, transient=True) as bars:
-        tasks = {}
-
-        def progress(name, done, total):
-            if name not in tasks:
-                tasks[name] = bars.add_task(name, total=total)
-            bars.update(tasks[name], completed=done, total=total)
-
-        yield progress
-
-
 def cmd_run(args) -> int:
     from suites.harness import runner
 
@@ -75,7 +58,7 @@ def cmd_run(args) -> int:
     suite = spec.build(suite_params(spec, args.param))
     for name in args.integrator or []:
         check_integrator(name)
-    with _progress_bars() as progress:
+    with progress_bars() as progress:
         results = runner.Results(suite, runner.run_suite(suite, args.integrator, args.h, args.steps, progress=progress,
                                                          log_dir=log_dir(args), log_every=args.log_every))
     if args.format == "csv":
@@ -132,13 +115,16 @@ def _print_results(results, args, markdown: bool) -> None:
     for r in results:
         if r.log_path:
             out.print(f"log: {r.log_path}", soft_wrap=True)  # a path stays whole
+        if r.picture_path:
+            out.print(f"picture: {r.picture_path}", soft_wrap=True)
 
 
 def _body_table(suite, results, bodies) -> Table:
     """Per-body final errors (km): total vs the ephemeris = integrator error + model error (in norm)."""
-    table = Table(title=f"{suite.name}: final heliocentric errors (km) at t = {results[0].h * results[0].steps:g}")
-    for col in ("integrator", "body", "vs DE421", "integrator error (vs model truth)", "model error (truth vs DE421)"):
-        table.add_column(col, justify="right")
+    table = Table(title=f"{suite.name}: final heliocentric errors (km) at t = {results[0].h * results[0].steps:g}",
+                  caption="total: vs DE421; integrator: vs the model truth (IAS15); model: truth vs DE421")
+    for col in ("integrator", "body", "total", "integrator", "model"):
+        table.add_column(col, justify="right", no_wrap=True)
     for r in results:
         if r.error:
             continue
