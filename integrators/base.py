@@ -32,8 +32,8 @@ from jax.tree_util import register_static
 
 from integrators.newton import NewtonSettings
 
-__all__ = ["Carry", "ConvergenceError", "ExternalIntegrator", "ImplicitIntegrator", "Integrator", "StepInfo",
-           "Trajectory"]
+__all__ = ["Carry", "ConvergenceError", "ExternalIntegrator", "ImplicitIntegrator", "IntegrationError", "Integrator",
+           "NonFiniteStateError", "StepInfo", "Trajectory"]
 
 
 class StepInfo(NamedTuple):
@@ -68,7 +68,20 @@ class Trajectory:
     compile_time_s: float  # 0.0 when the compiled scan came from the cache
 
 
-class ConvergenceError(RuntimeError):
+class IntegrationError(RuntimeError):
+    """A run that could not go on: the step where it stopped, when known (its subclasses say why)."""
+
+
+class NonFiniteStateError(IntegrationError):
+    """The state became non-finite (the method diverged: an explicit method past its stability limit, say)."""
+
+    def __init__(self, step: int, time: float):
+        self.step, self.time = step, time
+        super().__init__(f"the state is not finite at step {step} (t = {time:.6g}): the method diverged; try a "
+                         "smaller `h`")
+
+
+class ConvergenceError(IntegrationError):
     """A nonlinear solve did not converge: the message, and where it happened when that is known.
 
     ``ConvergenceError(step=12, time=1.2, residual=3e-5, iterations=30)`` writes the standard message;

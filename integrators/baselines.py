@@ -23,7 +23,7 @@ import jax.numpy as jnp
 import numpy as np
 from scipy.integrate import solve_ivp
 
-from integrators.base import Carry, ExternalIntegrator, Integrator, StepInfo, Trajectory
+from integrators.base import Carry, ExternalIntegrator, IntegrationError, Integrator, StepInfo, Trajectory
 from integrators.problems import HamiltonianProblem, RigidBodyProblem
 
 __all__ = ["DOP853", "RK4"]
@@ -87,7 +87,7 @@ class DOP853(ExternalIntegrator):
                         t_eval=times, rtol=self.rtol, atol=self.atol)
         wall = time.perf_counter() - t0
         if sol.status != 0:
-            raise RuntimeError(f"DOP853 failed: {sol.message}")
+            raise IntegrationError(f"DOP853 failed: {sol.message}")
         z = sol.y.T
         steps = np.zeros(n_steps, dtype=np.int32)
         return Trajectory(times, z[:, :d], z[:, d:], steps, np.zeros(n_steps), wall, compile_time)

@@ -22,7 +22,7 @@ import numpy as np
 from jax import lax
 
 from integrators import so3
-from integrators.base import ConvergenceError, ExternalIntegrator, Integrator, Trajectory
+from integrators.base import ConvergenceError, ExternalIntegrator, Integrator, NonFiniteStateError, Trajectory
 from integrators.problems import RigidBodyProblem
 
 __all__ = [
@@ -168,7 +168,9 @@ def integrate(method, problem, state0, h, n_steps, *, segment_steps: int | None 
     """Integrate ``n_steps`` steps of size ``h`` from ``state0 = (q0, p0)``.
 
     Raises TypeError/ValueError naming the bad argument before any tracing,
-    and :class:`ConvergenceError` if any step's Newton solve failed.
+    :class:`ConvergenceError` if a step's Newton solve failed, and
+    :class:`NonFiniteStateError` if the state became non-finite (both name the
+    first such step).
 
     With ``segment_steps`` the scan runs in pieces of that many steps (the
     carry passed on exactly, so the result is bit-identical to one scan) and
@@ -194,6 +196,9 @@ def integrate(method, problem, state0, h, n_steps, *, segment_steps: int | None 
         if first_step:
             raise ValueError(f"{type(method).__name__} is not JAX code: it runs a whole span, it does not continue one.")
         traj = method.run(problem, (q0, p0), h, n_steps)
+        bad = _first_non_finite(traj.q, traj.p)
+        if bad is not None:
+            raise NonFiniteStateError(step=bad, time=traj.times[bad])
         if on_segment:
             on_segment(0, traj.times, traj.q, traj.p, None)
         return traj
@@ -217,14 +222,18 @@ def integrate(method, problem, state0, h, n_steps, *, segment_steps: int | None 
         q.block_until_ready()
         wall += time.perf_counter() - t0
         q, p, info = np.asarray(q), np.asarray(p), jax.tree_util.tree_map(np.asarray, info)
-        converged = info.converged
-        if not converged.all():
-            k = int(np.argmin(converged))
+        unconverged = length if info.converged.all() else int(np.argmin(info.converged))
+        non_finite = _first_non_finite(q, p)
+        non_finite = length if non_finite is None else non_finite
+        k = min(unconverged, non_finite)  # the first step that failed, if any
+        if k < length:
             if on_segment and k:
                 on_segment(first_step + done + 1, times[done + 1:done + 1 + k], q[:k], p[:k], None)
             step = done + k + 1
-            raise ConvergenceError(step=first_step + step, time=times[step], residual=float(info.residual[k]),
-                                   iterations=int(info.iterations[k]))
+            if k == unconverged:
+                raise ConvergenceError(step=first_step + step, time=times[step], residual=float(info.residual[k]),
+                                       iterations=int(info.iterations[k]))
+            raise NonFiniteStateError(step=first_step + step, time=times[step])
         if on_segment:
             on_segment(first_step + done + 1, times[done + 1:done + 1 + length], q, p, carry.warm)
         qs.append(q)
@@ -234,6 +243,12 @@ def integrate(method, problem, state0, h, n_steps, *, segment_steps: int | None 
     return Trajectory(times, np.concatenate(qs), np.concatenate(ps),
                       np.concatenate([i.iterations for i in infos]), np.concatenate([i.residual for i in infos]),
                       wall, compile_time)
+
+
+def _first_non_finite(q, p) -> int | None:
+    """The index of the first state with a non-finite entry, or None."""
+    finite = np.isfinite(q).reshape(len(q), -1).all(axis=1) & np.isfinite(p).reshape(len(p), -1).all(axis=1)
+    return None if finite.all() else int(np.argmin(finite))
 
 
 def symplecticity_defect(method, problem, state, h) -> float:

@@ -244,17 +244,32 @@ class EnsembleSuite(Suite):
     picture: Callable | None = None
 
 
+class ReferenceDataError(RuntimeError):
+    """Shipped reference data that cannot be used (missing, corrupt, or not what its MANIFEST says)."""
+
+
 @cache
 def load_reference(name: str) -> dict:
-    """The shipped reference ``name`` (e.g. 'pendulum3d_chaotic'), its sha256 checked against the MANIFEST."""
+    """The shipped reference ``name`` (e.g. 'pendulum3d_chaotic'), its sha256 checked against the MANIFEST; any
+    failure is a ReferenceDataError naming the file."""
     file = f"{name}.npz"
-    manifest = json.loads((REFERENCE_DIR / "MANIFEST.json").read_text())
-    if file not in manifest:
-        raise RuntimeError(f"reference data {file}: no entry in its MANIFEST.json")
-    data = (REFERENCE_DIR / file).read_bytes()
+    try:
+        manifest = json.loads((REFERENCE_DIR / "MANIFEST.json").read_text())
+        entry = manifest[file]
+        expected, generator = entry["sha256"], entry["generator"]
+    except (OSError, ValueError, KeyError, TypeError) as exc:
+        raise ReferenceDataError(f"reference data MANIFEST.json: no usable entry for {file} "
+                                 f"({type(exc).__name__}: {exc})") from None
+    try:
+        data = (REFERENCE_DIR / file).read_bytes()
+    except OSError as exc:
+        raise ReferenceDataError(f"reference data {file}: cannot be read ({exc.strerror})") from None
     digest = hashlib.sha256(data).hexdigest()
-    if digest != manifest[file]["sha256"]:
-        raise RuntimeError(f"reference data {file}: sha256 {digest} does not match the MANIFEST's "
-                           f"{manifest[file]['sha256']}; regenerate with {manifest[file]['generator']}")
-    with np.load(io.BytesIO(data)) as arrays:
-        return {key: arrays[key] for key in arrays.files} | {"manifest": manifest[file]}
+    if digest != expected:
+        raise ReferenceDataError(f"reference data {file}: sha256 {digest} does not match the MANIFEST's {expected}; "
+                                 f"regenerate with {generator}")
+    try:
+        with np.load(io.BytesIO(data)) as arrays:
+            return {key: arrays[key] for key in arrays.files} | {"manifest": entry}
+    except (OSError, ValueError, EOFError) as exc:  # a checksum that matches a file that is not an npz
+        raise ReferenceDataError(f"reference data {file}: not a readable .npz ({exc})") from None

@@ -30,7 +30,7 @@ import numpy as np
 
 from integrators import HamiltonianProblem, LagrangianProblem
 from suites import metrics
-from suites.base import BenchCase, NodesStudy, Param, SuiteSpec, TrajectorySuite, load_reference
+from suites.base import BenchCase, NodesStudy, Param, ReferenceDataError, SuiteSpec, TrajectorySuite, load_reference
 
 REFERENCE = "solar_system_de421"
 AU_KM = 149597870.6996262  # DE421's AU (MANIFEST units), checked on load
@@ -47,7 +47,7 @@ METRIC_DOCS_COMMON = {
 def reference_data() -> dict:
     data = load_reference(REFERENCE)
     if abs(float(data["manifest"]["units"].split("AU = ")[1].split(" km")[0]) - AU_KM) > 1e-3:
-        raise RuntimeError(f"{REFERENCE}: its AU differs from {AU_KM} km; regenerate or update AU_KM")
+        raise ReferenceDataError(f"{REFERENCE}: its AU differs from {AU_KM} km; regenerate or update AU_KM")
     return data
 
 

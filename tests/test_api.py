@@ -51,7 +51,7 @@ def test_read_log_as_a_table(results):
 def test_converge_returns_a_study():
     study = suites.converge("kepler", "yoshida-4", vary="h", halvings=5)
     frame = study.to_pandas()
-    assert list(frame.columns) == ["h", "nodes", "error", "wall_time_s"] and len(frame) == 6
+    assert list(frame.columns) == ["h", "nodes", "error", "wall_time_s", "failure"] and len(frame) == 6
     assert abs(study.fit.value - 4) < 0.35
 
 

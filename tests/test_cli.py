@@ -62,7 +62,7 @@ def test_run_writes_the_documented_json(capsys, tmp_path):
 def test_run_reports_a_failed_solve_as_a_row(capsys, tmp_path):
     path = tmp_path / "run.json"
     code, out, _ = _run(capsys, "run", "kepler", "--integrator", "galerkin-lobatto-4-gauss-5", "--json", str(path))
-    assert code == 0 and "failed" in out
+    assert code == 1 and "failed" in out  # a method failed: exit code 1 (its row says why)
     (row,) = json.loads(path.read_text())["results"]
     assert "did not converge" in row["error"] and row["metrics"] == {}
 
@@ -143,7 +143,7 @@ def test_results_fit_100_columns_and_show_the_failure(capsys, fmt):
     with which residual; markdown is one table; CSV is one row per run."""
     code, out, _ = _run(capsys, "run", "kepler", "--no-log", "--steps", "20", "--format", fmt, "--integrator",
                         "galerkin-lobatto-4-gauss-5", "--integrator", "spectral-legendre-25", "--integrator", "rk4")
-    assert code == 0
+    assert code == 1  # galerkin-lobatto-4-gauss-5 fails at h = 2
     if fmt == "csv":
         rows = list(csv.DictReader(io.StringIO(out)))
         assert [r["integrator"] for r in rows] == ["galerkin-lobatto-4-gauss-5", "spectral-legendre-25", "rk4"]

@@ -162,3 +162,14 @@ def test_a_run_continued_from_a_segment_is_bit_identical(name):
     np.testing.assert_array_equal(rest.q, whole.q[40:])
     np.testing.assert_array_equal(rest.p, whole.p[40:])
     np.testing.assert_array_equal(rest.times, whole.times[40:])
+
+
+@pytest.mark.parametrize("name", ["rk4", "stormer-verlet"])
+def test_a_diverging_explicit_method_fails_at_the_first_non_finite_step(name):
+    """Past its stability limit (h omega = 7: RK4's and Verlet's amplification factors exceed 1, RK4's is about
+    125) an oscillator's state grows geometrically and overflows: the run stops with the step where it did and
+    never returns non-finite states."""
+    oscillator = HamiltonianProblem(lambda q, p: 0.5 * jnp.dot(p, p) + 25.0 * jnp.dot(q, q), dim=1, separable=True)
+    with pytest.raises(integrators.NonFiniteStateError, match=r"not finite at step \d+") as info:
+        integrate(integrators.get(name), oscillator, (np.ones(1), np.zeros(1)), 0.99, 5000, segment_steps=1000)
+    assert isinstance(info.value, integrators.IntegrationError) and 1 < info.value.step < 5000

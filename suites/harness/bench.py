@@ -65,14 +65,22 @@ def load_run(path) -> dict:
     if not isinstance(data, dict) or not isinstance(data.get("benchmarks"), list):
         raise ValueError(f"{path}: no 'benchmarks' list: not a pytest-benchmark JSON file")  # noqa: TRY004
     cases = {}
-    for bench in data["benchmarks"]:
-        extra = bench.get("extra_info") or {}
-        if extra.get("schema", 0) >= 1:
-            key = Case(extra["suite"], extra["integrator"], float(extra["h"]), int(extra["steps"])).id
-        else:
-            key = bench.get("fullname") or bench["name"]
+    for i, bench in enumerate(data["benchmarks"]):
+        try:
+            extra = bench.get("extra_info") or {}
+            if extra.get("schema", 0) >= 1:
+                key = Case(extra["suite"], extra["integrator"], float(extra["h"]), int(extra["steps"])).id
+            else:
+                key = bench.get("fullname") or bench["name"]
+            median = bench["stats"]["median"]
+            accuracy = accuracy_of(extra)
+            if not isinstance(key, str) or isinstance(median, bool) or not isinstance(median, (int, float)) or any(
+                    v is not None and (isinstance(v, bool) or not isinstance(v, (int, float))) for v in accuracy.values()):
+                raise TypeError("a name, a numeric median and numeric accuracy metrics")
+        except (AttributeError, KeyError, TypeError, ValueError) as exc:
+            raise ValueError(f"{path}: benchmark entry {i} is malformed (needs {exc})") from None
         cases[key] = {
-            "name": bench["name"], "median": float(bench["stats"]["median"]), "accuracy": accuracy_of(extra),
+            "name": bench["name"], "median": float(median), "accuracy": accuracy,
             "suite": extra.get("suite"), "integrator": extra.get("integrator"), "h": extra.get("h"),
             "steps": extra.get("steps"), "error_metric": extra.get("error_metric")}
     commit = (data.get("commit_info") or {}).get("id")
@@ -82,7 +90,7 @@ def load_run(path) -> dict:
 @dataclass(frozen=True)
 class Regression:
     case: str
-    kind: str  # slower | less accurate | nan | missing metric | missing case
+    kind: str  # slower | invalid time | less accurate | nan | missing metric | missing case
     metric: str
     base: float
     new: float
@@ -112,14 +120,23 @@ def parse_tolerance(text: str, kind: str) -> float:
 
 def gate(base: dict, new: dict, time_tolerance: float = 0.10, accuracy_tolerance: float = 2.0,
          accuracy_floor: float = 1e-13) -> list[Regression]:
-    """Every regression of ``new`` against ``base`` (see the module docstring); empty if none."""
+    """Every regression of ``new`` against ``base`` (see the module docstring); empty if none.  A base with
+    no cases, or with a median that is not a finite non-negative time, is a ValueError (nothing to gate
+    against); such a median in ``new`` is a regression."""
+    if not base["cases"]:
+        raise ValueError(f"{base['path']}: the base has no cases: nothing to gate against")
+    for name, b in base["cases"].items():
+        if not (math.isfinite(b["median"]) and b["median"] >= 0):
+            raise ValueError(f"{base['path']}: case {name}: median {b['median']!r} is not a time")
     out = []
     for name, b in base["cases"].items():
         n = new["cases"].get(name)
         if n is None:
             out.append(Regression(name, "missing case", "-", b["median"], math.nan))
             continue
-        if n["median"] > b["median"] * (1 + time_tolerance):
+        if not (math.isfinite(n["median"]) and n["median"] >= 0):
+            out.append(Regression(name, "invalid time", "median time (s)", b["median"], n["median"]))
+        elif n["median"] > b["median"] * (1 + time_tolerance):
             out.append(Regression(name, "slower", "median time (s)", b["median"], n["median"]))
         for metric, bv in b["accuracy"].items():
             if metric not in n["accuracy"]:

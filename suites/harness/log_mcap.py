@@ -50,6 +50,7 @@ every channel at every step, metadata at close only) is still read and replayed.
 
 from __future__ import annotations
 
+import errno
 import json
 import signal
 import struct
@@ -491,10 +492,10 @@ class RunLog:
         try:
             write()
         except OSError as exc:
-            if exc.errno == 28:  # ENOSPC
+            if exc.errno in (errno.ENOSPC, errno.EFBIG, errno.EDQUOT):
                 self._abandon()
-                raise LogError(f"disk full while logging {self.path}: the log keeps every block written before "
-                               "(geomint inspect reads it)") from None
+                raise LogError(f"disk full while logging {self.path} ({exc.strerror}): the log keeps every block "
+                               "written before (geomint inspect reads it)") from None
             raise
         finally:
             self._writing = False

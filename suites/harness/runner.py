@@ -12,7 +12,7 @@ The JSON written by :func:`run_json` and :func:`Study.to_json` is a stable, docu
 run:      {"suite", "params", "results": [{"integrator", "options", "h", "steps",
            "metrics": {name: value}, "wall_time_s", "compile_time_s", "error", "log"}]}
 converge: {"suite", "params", "integrator", "vary": "h" | "nodes",
-           "points": [{"h", "nodes", "error", "wall_time_s"}],
+           "points": [{"h", "nodes", "error", "wall_time_s", "failure"}],
            "fit": {"kind", "value", "r2", "expected", "used_points"}, "predicted_rho"}
 
 A run whose nonlinear solve did not converge keeps its row, with no metrics and the reason in "error".
@@ -35,8 +35,8 @@ import numpy as np
 
 import integrators
 import suites
-from integrators import ConvergenceError
-from integrators.integrate import clear_compiled
+from integrators import IntegrationError
+from integrators.integrate import clear_compiled, validate
 from suites import metrics as _metrics
 from suites.base import EnsembleSuite, Suite, SuiteSpec, TrajectorySuite
 from suites.harness.log_mcap import DISPLAY_BUDGET, LogError, RunLog, display_stride, read_run
@@ -131,11 +131,25 @@ def prepare(suite: Suite, name: str, h: float | None = None, n_steps: int | None
     """Resolve the integrator (with the suite's options for it) and its problem; errors before any work."""
     options = suite.options_for(name, options)
     method = integrators.get(name, **options)
-    h = suite.h if h is None else float(h)
-    n_steps = suite.n_steps if n_steps is None else int(n_steps)
+    h = suite.h if h is None else h
+    n_steps = suite.n_steps if n_steps is None else n_steps
+    problem = suite.problem_for(method)
     if isinstance(suite, TrajectorySuite):
+        _, _, h, n_steps = validate(method, problem, suite.state0, h, n_steps)
         check_memory(suite, n_steps)
-    return Run(suite, name, method, suite.problem_for(method), options, h, n_steps)
+        suite.reference(np.array([0.0, h]))  # a step off the reference's grid is refused here, not after the run
+    else:
+        h, n_steps = _checked_setting(h, n_steps)
+    return Run(suite, name, method, problem, options, h, n_steps)
+
+
+def _checked_setting(h, n_steps) -> tuple[float, int]:
+    if isinstance(h, bool) or not isinstance(h, (int, float, np.integer, np.floating)) or not (
+            math.isfinite(h) and h > 0):
+        raise ValueError(f"`h` must be a finite positive number, got {h!r}.")
+    if isinstance(n_steps, bool) or not isinstance(n_steps, (int, np.integer)) or n_steps < 1:
+        raise ValueError(f"`n_steps` must be an integer >= 1, got {n_steps!r}.")
+    return float(h), int(n_steps)
 
 
 def check_memory(suite: Suite, n_steps: int) -> None:
@@ -153,6 +167,9 @@ def check_memory(suite: Suite, n_steps: int) -> None:
 
 def _open_log(run: Run, log_dir, *, q_size: int, p_size: int, invariant_names, pose, display_stride: int,
               display_budget: int | None = None, n_bodies: int = 1, point_clouds=()) -> RunLog:
+    if run.h * run.n_steps * 1e9 >= 2**63:
+        raise ValueError(f"`h` x `steps` = {run.h * run.n_steps:.4g}: the log's time stamps (int64 nanoseconds of "
+                         "simulation time) reach only 9.2e9 time units; take fewer steps or run with --no-log")
     metadata = {"params": run.suite.params, "options": run.options, "h": repr(run.h), "steps": str(run.n_steps),
                 "reference": run.suite.reference_provenance}
     plugins = {kind: source for kind, source in (("integrator", integrators.registry.PLUGINS.get(run.name)),
@@ -232,7 +249,7 @@ def _run_trajectory(run: Run, log_dir, log_every: int | None, progress) -> Resul
         try:
             traj = run.integrate(segment_steps=LOG_SEGMENT_STEPS if segmented else None,
                                  on_segment=on_segment if segmented else None)
-        except ConvergenceError as exc:
+        except IntegrationError as exc:
             result.error = str(exc)
             if log_dir is not None:
                 _display(log, run, blocks)
@@ -282,7 +299,7 @@ def _run_ensemble(run: Run, log_dir, progress) -> Result:
                     progress(len(done), total)
                 if log_dir is not None:
                     log.check_interrupt()
-        except ConvergenceError as exc:
+        except IntegrationError as exc:
             result.error = str(exc)
             if log_dir is not None:
                 log.finish(f"failed: {exc}")
@@ -400,11 +417,12 @@ class Study(Tabular):
         }
 
 
-def _final_error(suite: Suite, name: str, h: float, n_steps: int, log_dir=None, log_every=None):
+def _point(suite: Suite, name: str, h: float, n_steps: int, log_dir=None, log_every=None) -> dict:
+    """One study point: the error metric and wall time, or NaN and why the run failed."""
     result = run_one(suite, name, h, n_steps, log_dir=log_dir, log_every=log_every)
     if result.error:
-        return float("nan"), None
-    return result.metrics[suite.error_metric], result.wall_time_s
+        return {"error": float("nan"), "wall_time_s": None, "failure": result.error}
+    return {"error": result.metrics[suite.error_metric], "wall_time_s": result.wall_time_s, "failure": None}
 
 
 def converge_h(spec: SuiteSpec, params: dict, name: str, h0: float | None = None, halvings: int = 6,
@@ -421,6 +439,7 @@ def converge_h(spec: SuiteSpec, params: dict, name: str, h0: float | None = None
         if order is None:
             raise ValueError(f"{name} has no established order to choose the first h from; pass h0 (--h0).")
         h0 = spec.converge_h.h0(order, **params)
+    h0 = _checked_setting(h0, 1)[0]
     t_end = spec.converge_h.t_end
     suite = spec.build(params)
     points = []
@@ -429,8 +448,7 @@ def converge_h(spec: SuiteSpec, params: dict, name: str, h0: float | None = None
         h = t_end / n_steps
         if progress:
             progress(k, halvings + 1, f"h = {h:.4g}")
-        err, wall = _final_error(suite, name, h, n_steps, log_dir, log_every)
-        points.append({"h": h, "nodes": None, "error": err, "wall_time_s": wall})
+        points.append({"h": h, "nodes": None, **_point(suite, name, h, n_steps, log_dir, log_every)})
     fit = _metrics.fit_order([p["h"] for p in points], [p["error"] for p in points])
     return Study(suite, name, "h", points, fit, order, None)
 
@@ -451,10 +469,10 @@ def converge_nodes(spec: SuiteSpec, params: dict, family: str, counts=None, prog
     for i, n in enumerate(counts):
         if progress:
             progress(i, len(counts), f"n = {n}")
-        err, wall = _final_error(suite, f"{family}-{n}", suite.h, suite.n_steps if n_steps is None else n_steps,
-                                 log_dir, log_every)
+        point = _point(suite, f"{family}-{n}", suite.h, suite.n_steps if n_steps is None else n_steps, log_dir,
+                       log_every)
         clear_compiled()  # each node count is compiled once and never reused
-        points.append({"h": suite.h, "nodes": int(n), "error": err, "wall_time_s": wall})
+        points.append({"h": suite.h, "nodes": int(n), **point})
     fit = _metrics.fit_rate([p["nodes"] for p in points], [p["error"] for p in points])
     rho = suite.info.get("rho")
     expected = 2 * np.log10(rho) if rho else None
@@ -591,7 +609,7 @@ def resume_log(path, log_dir=None, progress: Callable | None = None) -> Result:
             if last < steps:
                 integrators.integrate(run.method, run.problem, state, h, steps - last, segment_steps=LOG_SEGMENT_STEPS,
                                       on_segment=on_segment, first_step=last, warm=warm)
-        except ConvergenceError as exc:
+        except IntegrationError as exc:
             result.error = str(exc)
             _display(log, run, blocks)
             log.finish(f"failed: {exc}")

@@ -27,9 +27,10 @@ run of the same methods skips most compilation.
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 
-from suites.base import MissingExtra
+from suites.base import MissingExtra, ReferenceDataError
 from suites.harness.cli import benchmarks, listing, logs, runs, studies
 from suites.harness.cli.common import UsageError, enable_compile_cache, err
 from suites.harness.log_mcap import Interrupted, LogError
@@ -53,7 +54,10 @@ def main(argv=None) -> int:
         enable_compile_cache()
     try:
         return args.func(args)
-    except (UsageError, ValueError, TypeError, LogError, MissingExtra) as exc:
+    except BrokenPipeError:  # the reader stopped early (| head): say nothing more
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 141
+    except (UsageError, ValueError, TypeError, LogError, MissingExtra, ReferenceDataError) as exc:
         print(f"geomint: {exc}", file=sys.stderr)  # one line, unwrapped
         return 2
     except Interrupted as exc:

@@ -11,7 +11,7 @@ from pathlib import Path
 from rich.table import Table
 
 from suites.base import require
-from suites.harness.cli.common import err, fmt, out
+from suites.harness.cli.common import check_writable, err, fmt, out
 
 
 def register(sub) -> None:
@@ -43,6 +43,8 @@ def register(sub) -> None:
 
 def cmd_bench(args) -> int:
     require("bench", "pytest", "pytest_benchmark", what="geomint bench (the matrix runs under pytest-benchmark)")
+    if args.json:
+        check_writable("--json", args.json)
     from suites.harness import bench_matrix
 
     # The matrix as it ships, under pytest-benchmark, with no configuration of the working directory's
@@ -60,6 +62,7 @@ def cmd_bench(args) -> int:
 def cmd_dashboard(args) -> int:
     from suites.harness import dashboard
 
+    check_writable("--out", args.out, folder=True)
     page = dashboard.build(args.bench, args.out, args.converge or ())
     err.print(f"wrote {page}")
     return 0
@@ -68,6 +71,7 @@ def cmd_dashboard(args) -> int:
 def cmd_export_gab(args) -> int:
     from suites.harness import bench
 
+    check_writable("-o", args.output)
     entries = bench.export_gab(bench.load_run(args.bench))
     bench.validate_gab(entries)
     Path(args.output).parent.mkdir(parents=True, exist_ok=True)

@@ -10,6 +10,7 @@ import json
 import math
 import os
 import sys
+import tempfile
 from contextlib import contextmanager
 from pathlib import Path
 
@@ -88,9 +89,39 @@ def progress_bars():
 
 
 def log_dir(args):
+    """The log folder of a run command (None with --no-log), checked writable."""
     if args.log_every is not None and args.log_every < 1:
         raise UsageError(f"--log-every must be >= 1, got {args.log_every}")
-    return None if args.no_log else args.log
+    if args.no_log:
+        return None
+    check_writable("--log", args.log, folder=True)
+    return args.log
+
+
+def check_writable(flag: str, path, folder: bool = False) -> None:
+    """UsageError unless ``path`` (a file, or a folder) can be written, without creating anything: its nearest
+    existing ancestor is a writable folder, and the path itself, if it exists, is of the right kind."""
+    path = Path(path)
+    if path.exists():
+        if path.is_dir() != folder:
+            raise UsageError(f"{flag} {path}: is {'not ' if folder else ''}a folder")
+        if not os.access(path, os.W_OK):
+            raise UsageError(f"{flag} {path}: not writable")
+        return
+    existing = path.parent
+    while not existing.exists():
+        existing = existing.parent
+    try:  # a probe file, removed at once: permissions alone do not say (root, /proc, read-only mounts)
+        with tempfile.NamedTemporaryFile(dir=existing, prefix=".geomint-probe-"):
+            pass
+    except OSError:
+        raise UsageError(f"{flag} {path}: cannot be created ({existing} is not a writable folder)") from None
+
+
+def check_positive(flag: str, value, kind=float) -> None:
+    """UsageError unless an optional option is a finite positive number (an integer for ``kind=int``)."""
+    if value is not None and not (math.isfinite(value) and value > 0 and (kind is float or int(value) == value)):
+        raise UsageError(f"{flag} must be a finite positive {'number' if kind is float else 'integer'}, got {value!r}")
 
 
 def suite_parent() -> argparse.ArgumentParser:

@@ -6,7 +6,7 @@ import json
 
 from rich.table import Table
 
-from suites.harness.cli.common import err, fmt, out, progress_bars
+from suites.harness.cli.common import check_writable, err, fmt, out, progress_bars
 
 
 def register(sub) -> None:
@@ -72,6 +72,8 @@ def cmd_replay(args) -> int:
 def cmd_view(args) -> int:
     from suites.harness import viewer
 
+    if args.rrd:
+        check_writable("--rrd", args.rrd)
     rrd, rbl = viewer.convert(args.log, args.rrd)
     err.print(f"wrote {rrd} and {rbl}")
     if args.rrd:
@@ -84,6 +86,8 @@ def cmd_view(args) -> int:
 def cmd_resume(args) -> int:
     from suites.harness import runner
 
+    if args.log_dir:
+        check_writable("--log", args.log_dir, folder=True)
     with progress_bars() as progress:
         result = runner.resume_log(args.log, args.log_dir, progress=lambda done, total: progress("resume", done, total))
     if result.error:

@@ -9,6 +9,8 @@ from rich.table import Table
 from suites.harness.cli.common import (
     UsageError,
     check_integrator,
+    check_positive,
+    check_writable,
     err,
     fmt,
     json_parent,
@@ -52,12 +54,19 @@ def register(sub) -> None:
 
 
 def cmd_run(args) -> int:
+    """Exit code 1 when any requested method failed (its row says why), 0 otherwise."""
     from suites.harness import runner
 
     spec = suite_spec(args.suite)
     suite = spec.build(suite_params(spec, args.param))
+    check_positive("--h", args.h)
+    check_positive("--steps", args.steps, int)
     for name in args.integrator or []:
         check_integrator(name)
+    for name in args.integrator or suite.integrators:  # every setting checked before anything runs or is written
+        runner.prepare(suite, name, args.h, args.steps)
+    if args.json:
+        check_writable("--json", args.json)
     with progress_bars() as progress:
         results = runner.Results(suite, runner.run_suite(suite, args.integrator, args.h, args.steps, progress=progress,
                                                          log_dir=log_dir(args), log_every=args.log_every))
@@ -67,7 +76,7 @@ def cmd_run(args) -> int:
         _print_results(results, args, markdown=args.format == "markdown")
     if args.json:
         write_json(args.json, results.to_json())
-    return 0
+    return 1 if any(r.error for r in results) else 0
 
 
 def _failure(error: str) -> str:
@@ -149,6 +158,11 @@ def cmd_converge(args) -> int:
 
     spec = suite_spec(args.suite)
     params = suite_params(spec, args.param)
+    for flag, value, kind in (("--h0", args.h0, float), ("--h", args.h, float), ("--steps", args.steps, int)):
+        check_positive(flag, value, kind)
+    for flag, path in (("--json", args.json), ("--plot", args.plot)):
+        if path:
+            check_writable(flag, path)
     if args.vary == "nodes":
         study = runner.converge_nodes(spec, params, args.integrator, _parse_nodes(args.nodes) if args.nodes else None,
                                       progress=print_progress, h=args.h, n_steps=args.steps, log_dir=log_dir(args),
@@ -165,6 +179,9 @@ def cmd_converge(args) -> int:
         table.add_row(str(p["nodes"]) if study.vary == "nodes" else f"{p['h']:.5g}", fmt(p["error"]),
                       fmt(p["wall_time_s"]))
     out.print(table)
+    for p in study.points:
+        if p["failure"]:
+            out.print(f"[red]{p['nodes'] if study.vary == 'nodes' else p['h']:g}: failed: {_failure(p['failure'])}[/red]")
     fit = study.fit
     what = "rate (decades/node)" if fit.kind == "rate" else "order"
     out.print(f"fitted {what}: {fit.value:.3f} (R^2 = {fit.r2:.4f}, {len(fit.used_points)} points); "

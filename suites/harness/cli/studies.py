@@ -7,6 +7,7 @@ from rich.table import Table
 from suites.harness.cli.common import (
     UsageError,
     check_integrator,
+    check_writable,
     err,
     fmt,
     json_parent,
@@ -41,7 +42,14 @@ def register(sub) -> None:
     p.set_defaults(func=cmd_so3_levels)
 
 
+def check_outputs(args) -> None:
+    for flag in ("json", "plot"):
+        if getattr(args, flag, None):
+            check_writable(f"--{flag}", getattr(args, flag))
+
+
 def cmd_work_precision(args) -> int:
+    check_outputs(args)
     from suites.harness.work_precision import work_precision
 
     rows = work_precision(args.orbits, progress=print_progress)
@@ -58,6 +66,7 @@ def cmd_work_precision(args) -> int:
 
 
 def cmd_peers(args) -> int:
+    check_outputs(args)
     from suites.harness import peers
 
     if args.years <= peers.TRUTH_YEARS:
@@ -80,6 +89,7 @@ def cmd_peers(args) -> int:
 
 
 def cmd_liouville(args) -> int:
+    check_outputs(args)
     check_integrator(args.integrator)
     try:
         sizes = [int(float(m)) for m in args.samples.split(",")]
@@ -109,6 +119,7 @@ def cmd_liouville(args) -> int:
 
 
 def cmd_so3_levels(args) -> int:
+    check_outputs(args)
     from suites import uncertainty_so3
 
     err.print("[dim]measuring (about a minute)[/dim]")
