@@ -157,3 +157,15 @@ def test_results_fit_100_columns_and_show_the_failure(capsys, fmt):
     else:
         table = [line for line in out.splitlines() if line.startswith("|")]
         assert len(table) == 5 and len({line.count("|") for line in table}) == 1
+
+
+def test_a_reader_that_stops_early_gets_no_traceback():
+    """`geomint list | head -0`: the pipe is closed under the writer; it stops quietly (exit 141, nothing on stderr)."""
+    read_end, write_end = os.pipe()
+    os.close(read_end)  # the reader is gone before the first write: the write fails for certain
+    proc = subprocess.Popen([sys.executable, "-m", "suites.harness.cli", "list"], stdout=write_end,
+                            stderr=subprocess.PIPE, env=os.environ | {"COLUMNS": "80"})
+    os.close(write_end)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 141
+    assert "Traceback" not in err.decode() and "Exception ignored" not in err.decode()

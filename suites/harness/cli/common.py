@@ -22,6 +22,13 @@ out = Console(width=None if sys.stdout.isatty() else 100)
 err = Console(stderr=True)
 
 
+def _reader_gone():
+    raise BrokenPipeError  # rich would exit 1 here; main exits 141 like any Unix tool killed by SIGPIPE
+
+
+out.on_broken_pipe = _reader_gone
+
+
 class UsageError(Exception):
     """A command-line input that cannot be used; main prints its message and exits with 2."""
 
