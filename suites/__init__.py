@@ -57,11 +57,12 @@ def spec(name: str):
     return getattr(import_module(module), attribute)
 
 
-def run(suite, integrators=None, h=None, steps=None, params=None, log_dir=None, log_every: int = 1):
+def run(suite, integrators=None, h=None, steps=None, params=None, log_dir=None, log_every: int | None = None):
     """Run ``suite`` (a name, a SuiteSpec or a built suite) with ``integrators`` (registered names; default the
     suite's set) at ``h`` and ``steps`` (default the suite's), ``params`` (a name or spec only); returns
     suites.harness.runner.Results: one Result per integrator (metrics, per-step series, trajectory),
-    ``to_pandas()``, ``to_csv(path)``, ``to_parquet(path)``.  With ``log_dir`` every run is logged there."""
+    ``to_pandas()``, ``to_csv(path)``, ``to_parquet(path)``.  With ``log_dir`` every run is logged there (the display
+    channels every ``log_every`` steps; default: within the display budget, as `geomint run`)."""
     from suites.harness import runner
 
     return runner.run(suite, integrators, h, steps, params, log_dir, log_every)

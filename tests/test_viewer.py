@@ -24,8 +24,6 @@ rr = pytest.importorskip("rerun", reason="rerun-sdk (the 'viewer' extra) is not 
 from suites import kepler, solar_system
 from suites.harness import log_mcap, runner, viewer
 
-ICD = Path("/usr/share/vulkan/icd.d/lvp_icd.x86_64.json")
-
 
 @pytest.fixture(scope="module")
 def logged(tmp_path_factory):
@@ -157,39 +155,12 @@ def _free_port():
 
 @contextlib.contextmanager
 def _headless_viewer(rrd, rbl, views):
-    """A headless native viewer on ``rrd`` and ``rbl``, connected once it shows the named ``views``."""
-    if not ICD.exists():
-        pytest.skip(f"Mesa's software Vulkan driver is not installed ({ICD} missing; apt-get install "
+    """viewer.headless, skipped (with the reason) where there is no software Vulkan driver."""
+    if not viewer.MESA_ICD.exists():
+        pytest.skip(f"Mesa's software Vulkan driver is not installed ({viewer.MESA_ICD} missing; apt-get install "
                     "mesa-vulkan-drivers)")
-    from rerun import Viewer
-
-    port = _free_port()
-    proc = subprocess.Popen([viewer.rerun_executable(), "--headless", "--bind", "127.0.0.1", "--port", str(port), str(rrd),
-                             str(rbl)],
-                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=viewer.viewer_env(),
-                            start_new_session=True)  # the rerun shim and its native child in one group
-    try:
-        deadline, state, client = time.monotonic() + 180, None, None  # software rendering on 2 loaded cores
-        while time.monotonic() < deadline:
-            assert proc.poll() is None, f"viewer exited with {proc.returncode}"
-            try:
-                client = Viewer.connect(f"rerun+http://127.0.0.1:{port}/proxy")
-                state = client.get_state()
-                if not state.loading and state.active_recording and {v.name for v in state.views} >= set(views):
-                    break
-            except Exception as exc:  # noqa: BLE001 -- refused while the viewer starts
-                state = exc
-            time.sleep(0.3)
-        else:
-            pytest.fail(f"viewer not ready: {state}")
+    with viewer.headless(rrd, rbl, views) as client:
         yield client
-    finally:
-        if proc.poll() is None:
-            os.killpg(proc.pid, signal.SIGTERM)
-            try:
-                proc.wait(10)
-            except subprocess.TimeoutExpired:
-                os.killpg(proc.pid, signal.SIGKILL)
 
 
 def test_headless_viewer_shows_the_orbit_and_every_invariant_plot(logged, tmp_path):

@@ -23,18 +23,22 @@ the recording's (and must not contain a dot, which Rerun rewrites), so both use
 
 from __future__ import annotations
 
+import contextlib
 import os
 import shutil
+import signal
+import socket
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
 
 from suites.harness.log_mcap import LogError, inspect_log, read_run
 
-__all__ = ["TIMELINE", "application_id", "convert", "make_blueprint", "open_viewer", "rerun_executable", "viewer_command",
-           "viewer_env"]
+__all__ = ["TIMELINE", "application_id", "convert", "headless", "make_blueprint", "open_viewer", "rerun_executable",
+           "viewer_command", "viewer_env"]
 
 TIMELINE = "message_log_time"
 
@@ -114,10 +118,13 @@ def rerun_executable() -> str:
     return str(beside) if beside.exists() else (shutil.which("rerun") or "rerun")
 
 
+MESA_ICD = Path("/usr/share/vulkan/icd.d/lvp_icd.x86_64.json")  # Mesa's software Vulkan driver (lavapipe)
+
+
 def viewer_env() -> dict:
     """Environment for the viewer: Mesa's software Vulkan driver where it is installed."""
     env = dict(os.environ)
-    icd = Path("/usr/share/vulkan/icd.d/lvp_icd.x86_64.json")
+    icd = MESA_ICD
     if icd.exists() and "VK_ICD_FILENAMES" not in env:
         env["VK_ICD_FILENAMES"] = str(icd)
         env.setdefault("WGPU_BACKEND", "vulkan")
@@ -138,3 +145,50 @@ def viewer_command(rrd: Path, rbl: Path, web_port: int | None = None) -> list[st
 def open_viewer(rrd: Path, rbl: Path, web_port: int | None = None) -> int:
     """Run the viewer (:func:`viewer_command`) until it is closed; returns its exit code."""
     return subprocess.call(viewer_command(rrd, rbl, web_port), env=viewer_env())
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+@contextlib.contextmanager
+def headless(rrd: Path, rbl: Path, views=(), timeout: float = 180.0):
+    """A headless native viewer on ``rrd`` and ``rbl`` (loopback only), yielding a connected
+    ``rerun.Viewer`` client once the recording is loaded and the named ``views`` exist (for screenshots:
+    ``client.save_screenshot``).  RuntimeError when it cannot start or is not ready within ``timeout``
+    seconds (software rendering on 2 loaded cores takes up to a minute); the viewer's process group is
+    ended on exit."""
+    if not MESA_ICD.exists() and "VK_ICD_FILENAMES" not in os.environ:
+        raise RuntimeError(f"no Vulkan driver for a headless viewer ({MESA_ICD} missing; apt-get install "
+                           "mesa-vulkan-drivers)")
+    Viewer = _rerun().Viewer
+    port = _free_port()
+    proc = subprocess.Popen([rerun_executable(), "--headless", "--bind", "127.0.0.1", "--port", str(port), str(rrd),
+                             str(rbl)], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=viewer_env(),
+                            start_new_session=True)  # the rerun shim and its native child in one group
+    try:
+        deadline, state = time.monotonic() + timeout, None
+        while time.monotonic() < deadline:
+            if proc.poll() is not None:
+                raise RuntimeError(f"the headless viewer exited with {proc.returncode}")
+            try:
+                client = Viewer.connect(f"rerun+http://127.0.0.1:{port}/proxy")
+                state = client.get_state()
+                if not state.loading and state.active_recording and {v.name for v in state.views} >= set(views):
+                    break
+            except Exception as exc:  # noqa: BLE001 -- refused while the viewer starts
+                state = exc
+            time.sleep(0.3)
+        else:
+            raise RuntimeError(f"the headless viewer was not ready in {timeout:.0f} s: {state}")
+        yield client
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGTERM)
+            try:
+                proc.wait(10)
+            except subprocess.TimeoutExpired:
+                os.killpg(proc.pid, signal.SIGKILL)
+                proc.wait(10)

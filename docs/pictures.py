@@ -1,0 +1,71 @@
+"""Regenerate the pictures in docs/ from runs of the current code.
+
+    python docs/pictures.py                       # all of them
+    python docs/pictures.py solar_viewer          # one (names below, without .png)
+
+- ``solar_viewer.png``: the outer solar system over 50 years (kahan-li-8, h = 200 days), logged, converted
+  by ``geomint view``'s conversion and drawn by a headless Rerun viewer at the last step.
+- ``uncertainty_so3_viewer.png``: case B of ``uncertainty_so3`` by Monte Carlo (lgvi-cayley), its last frame
+  in the headless viewer: the axis densities on the sphere and the samples' axis tips.
+- ``dashboard_quick.png``: ``geomint bench --quick`` on this machine, its dashboard page in headless Chromium.
+
+Needs the ``viewer`` and ``so3`` extras (and ``bench`` for the dashboard), Mesa's software Vulkan driver
+(Debian: mesa-vulkan-drivers) and Chromium (Debian: chromium).  About 5 minutes on 2 cores, most of it the
+quick benchmark matrix.
+"""
+
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import suites
+from suites.harness import cli, dashboard, viewer
+
+DOCS = Path(__file__).resolve().parent
+
+
+def _screenshot(log_path: Path, out: Path, t_end: float) -> None:
+    rrd, rbl = viewer.convert(log_path)
+    with viewer.headless(rrd, rbl, {"orbit"}) as client:
+        client.set_time(viewer.TIMELINE, duration=t_end, play_state="paused")
+        time.sleep(4.0)  # the plots settle their ranges before the picture
+        client.save_screenshot(str(out))
+
+
+def solar_viewer(work: Path) -> None:
+    (result,) = suites.run("solar_outer", ["kahan-li-8"], h=200.0, steps=91, log_dir=work)
+    _screenshot(result.log_path, DOCS / "solar_viewer.png", 91 * 200.0)
+
+
+def uncertainty_so3_viewer(work: Path) -> None:
+    (result,) = suites.run("uncertainty_so3", ["lgvi-cayley"], params={"case": "B", "method": "montecarlo"},
+                           log_dir=work)
+    _screenshot(result.log_path, DOCS / "uncertainty_so3_viewer.png", float(result.times[-1]))
+
+
+def dashboard_quick(work: Path) -> None:
+    chromium = shutil.which("chromium") or shutil.which("chromium-browser")
+    if chromium is None:
+        raise SystemExit("no Chromium on PATH (Debian: apt-get install chromium)")
+    bench = work / "bench.json"
+    if cli.main(["bench", "--quick", "--json", str(bench)]) != 0:
+        raise SystemExit("geomint bench --quick failed")
+    page = dashboard.build([bench], work / "site")
+    subprocess.run([chromium, "--headless", "--no-sandbox", "--disable-gpu", f"--screenshot={DOCS / 'dashboard_quick.png'}",
+                    "--window-size=1200,3000", page.as_uri()], check=True, capture_output=True, timeout=300)
+
+
+PICTURES = {f.__name__: f for f in (solar_viewer, uncertainty_so3_viewer, dashboard_quick)}
+
+if __name__ == "__main__":
+    names = sys.argv[1:] or list(PICTURES)
+    unknown = set(names) - set(PICTURES)
+    if unknown:
+        raise SystemExit(f"unknown picture(s) {', '.join(sorted(unknown))}; choose from {', '.join(PICTURES)}")
+    for name in names:
+        with tempfile.TemporaryDirectory() as work:
+            PICTURES[name](Path(work))
+        print(f"wrote {DOCS / name}.png")
