@@ -36,9 +36,16 @@ the threshold is below c eps < eps.  Above the threshold the closed forms that
 cancel (t - sin t, 1 - (t/2) cot(t/2)) have relative error ~ eps / t^2 in the
 coefficient, but the coefficient multiplies hat(w)^2 ~ t^2, so the matrix error
 stays ~ eps.
+
+The tangent coefficients of ``dexp_coefficients`` and their first two
+derivatives in t^2 are the exception: their closed forms cancel one level
+deeper per derivative, so they switch at t^2 < 1, with the terms through t^18
+(see there).
 """
 
 from __future__ import annotations
+
+import math
 
 import jax.numpy as jnp
 
@@ -50,9 +57,11 @@ __all__ = [
     "dcay_inv",
     "dcay_inv_matrix",
     "dcay_matrix",
+    "dexp_coefficients",
     "dexp_inv",
     "dexp_inv_matrix",
     "dexp_matrix",
+    "dot",
     "dot3",
     "exp",
     "exp_coefficients",
@@ -68,6 +77,11 @@ __all__ = [
     "orthogonality_error",
     "quat_to_matrix",
     "rotation3",
+    "tangent_hessian",
+    "tangent_inverse_coefficients",
+    "tangent_jacobian",
+    "tangent_matrix",
+    "tangent_mixed",
     "transpose3",
     "vee",
 ]
@@ -350,6 +364,103 @@ def dcay_inv(w, v):
 
 
 # ---------------------------------------------------------------------------
+# The tangent maps' algebra, for closed-form derivatives
+# ---------------------------------------------------------------------------
+#
+# Both charts' trivialized tangents are
+#
+#     T(x) = A I + B x^ + C x^2,   A, B, C functions of s = |x|^2   (x^ = hat(x), x^2 = x x^T - s I):
+#
+# dexp_x has A = 1 and B, C of ``dexp_coefficients``, dcay_x has A = 4 / (4 + s), B = A / 2, C = 0, and
+# the left-trivialized tangents are these at -x (B -> -B); T(x)^T = T(-x).  The coefficients come as
+# k = (A, B, C) with their s-derivatives k_s = (A', B', C'), k_ss; T_s = A' I + B' x^ + C' x^2 is the
+# s-derivative of T at fixed x.  From T v = A v + B x x v + C (x (x . v) - s v) and ds/dx = 2 x^T:
+#
+#     G(x, v) = d(T(x) v)/dx = 2 (T_s v) x^T - B v^ + C (x v^T + (x . v) I - 2 v x^T)
+#
+# (d(x x v)/dx = -v^).  For phi = p^T T(x) v, with gradient G^T p = 2 (p^T T_s v) x + u,
+# u = B v x p + C (v (p . x) + p (x . v) - 2 (p . v) x), differentiating once more in v and in x:
+#
+#     N(x, p) = d^2 phi / dx dv = 2 x (T_s^T p)^T - B p^ + C ((p . x) I + p x^T - 2 x p^T) = -G(-x, p)^T,
+#     H(x, v, p) = d^2 phi / dx^2 = 2 (p^T T_s v) I + 4 (p^T T_ss v) x x^T + 2 (x w^T + w x^T)
+#                                   + C (v p^T + p v^T - 2 (p . v) I),
+#     w = B' v x p + C' (v (p . x) + p (x . v) - 2 (p . v) x)
+#
+# (w is u with k_s in place of k; rows of N and H index x, the columns of N index v).  Terms whose
+# coefficient is a constant 0 (Cayley's C, exp's A') are skipped.
+
+
+def dot(A, B):
+    """A @ B for (3,) or (3, 3) operands, as products and sums: vmapped over points, these fuse with
+    the elementwise work around them, where ``@`` would be a batched dot_general (on CPU a library call
+    each, a third of the kernels of a spectral Lie group VI step as first written)."""
+    if A.ndim == 1:
+        return jnp.sum(A * B) if B.ndim == 1 else jnp.sum(A[:, None] * B, axis=0)
+    if B.ndim == 1:
+        return jnp.sum(A * B[None, :], axis=1)
+    return jnp.sum(A[:, :, None] * B[None, :, :], axis=1)
+
+
+def _sum_terms(*terms):
+    """sum of c * X over the terms (c, X), skipping those whose c is a constant 0."""
+    out = None
+    for c, X in terms:
+        if not _is_zero(c):
+            out = c * X if out is None else out + c * X
+    return out
+
+
+def tangent_matrix(k, x):
+    """T(x) = A I + B x^ + C x^2 for k = (A, B, C) (see above)."""
+    A, B, C = k
+    eye = jnp.eye(3, dtype=x.dtype)
+    return _sum_terms((A, eye), (B, hat(x)), (C, jnp.outer(x, x) - dot(x, x) * eye))
+
+
+def tangent_jacobian(k, k_s, x, v):
+    """G(x, v) = d(T(x) v)/dx (see above)."""
+    _, B, C = k
+    eye = jnp.eye(3, dtype=x.dtype)
+    return _sum_terms((2.0, jnp.outer(dot(tangent_matrix(k_s, x), v), x)), (-B, hat(v)),
+                      (C, jnp.outer(x, v) + dot(x, v) * eye - 2 * jnp.outer(v, x)))
+
+
+def tangent_mixed(k, k_s, x, p):
+    """N(x, p) = d^2 (p^T T(x) v) / dx dv = -G(-x, p)^T (see above): rows x, columns v."""
+    return -tangent_jacobian(k, k_s, -x, p).T
+
+
+def tangent_hessian(k, k_s, k_ss, x, v, p):
+    """H(x, v, p) = d^2 (p^T T(x) v) / dx^2 (see above), symmetric."""
+    _, _, C = k
+    _, B_s, C_s = k_s
+    eye = jnp.eye(3, dtype=x.dtype)
+    pv = dot(p, v)
+    w = _sum_terms((B_s, jnp.cross(v, p)), (C_s, dot(p, x) * v + dot(x, v) * p - 2 * pv * x))
+    phi_s, phi_ss = dot(p, dot(tangent_matrix(k_s, x), v)), dot(p, dot(tangent_matrix(k_ss, x), v))
+    return _sum_terms((2 * phi_s, eye), (4 * phi_ss, jnp.outer(x, x)), (2.0, jnp.outer(x, w) + jnp.outer(w, x)),
+                      (C, jnp.outer(v, p) + jnp.outer(p, v) - 2 * pv * eye))
+
+
+def tangent_inverse_coefficients(k, s):
+    """(a, b, c) with T(x)^-1 = a I + b x^ + c x^2 for T = A I + B x^ + C x^2, s = |x|^2.
+
+    I, x^ and x^2 span a commutative algebra with x^3 = -s x^, so a product of two such matrices is
+    again one: (A I + B x^ + C x^2)(a I + b x^ + c x^2) = A a I + (A b + B a - s (B c + C b)) x^
+    + (A c + B b + C a - s C c) x^2.  Equal to I: a = 1/A and
+
+        [[A - s C, -s B], [B, A - s C]] (b, c) = -a (B, C),   so by Cramer's rule
+        b = -B / D,   c = (B^2 - C (A - s C)) / (A D),   D = (A - s C)^2 + s B^2.
+
+    (D = 0 where T is singular: for dexp at |x| = 2 pi, never for dcay.)
+    """
+    A, B, C = k
+    AsC = A - s * C
+    inv_A, inv_D = 1 / A, 1 / (AsC * AsC + s * B * B)
+    return inv_A, -B * inv_D, (B * B - C * AsC) * inv_A * inv_D
+
+
+# ---------------------------------------------------------------------------
 # Quaternions
 # ---------------------------------------------------------------------------
 
@@ -497,6 +608,62 @@ def exp_coefficients(t2):
     da = jnp.where(small, _poly(t2, _SIN_T_OVER_T_SLOPE), (jnp.cos(t) - a) / tt)
     db = jnp.where(small, _poly(t2, _ONE_MINUS_COS_OVER_T2_SLOPE), (a - 2 * b) / tt)
     return a, b, da, db
+
+
+# ``dexp_coefficients`` switches to its series below s = |w|^2 = 1 (see there).
+_TANGENT_SERIES_SWITCH = 1.0
+
+
+def _alternating_series(offset: int, derivative: int, terms: int = 10) -> tuple:
+    """Taylor coefficients in x of d^r/dx^r sum_k (-1)^k x^k / (2k + offset)!, r = ``derivative``:
+    the coefficient of x^j is (-1)^(j+r) (j+r)! / j! / (2(j+r) + offset)!."""
+    r = derivative
+    return tuple((-1) ** (j + r) * math.factorial(j + r) / math.factorial(j) / math.factorial(2 * (j + r) + offset)
+                 for j in range(terms))
+
+
+def dexp_coefficients(t2):
+    """((B, C), (B', C'), (B'', C'')) for dexp_w = I + B W + C W^2 (``dexp_matrix``) as functions of
+    s = t2 = |w|^2, primes d/ds:
+
+        B = (1 - cos t)/t^2 = sum_k (-s)^k / (2k + 2)!,   C = (t - sin t)/t^3 = sum_k (-s)^k / (2k + 3)!.
+
+    Closed forms, with a = sin t / t and its s-derivatives (d cos t / ds = -a/2):
+
+        a' = (cos t - a)/(2s),          a'' = -(a/2 + 3 a')/(2s),
+        B' = (a - 2B)/(2s),             B'' = (a' - 4B')/(2s),
+        C  = (1 - a)/s,                 C' = -(a' + C)/s,             C'' = -(a'' + 2C')/s,
+
+    (each the derivative of the line before; B by 2 sin^2(t/2)/t^2, no cancellation).  The k-th
+    derivative of C cancels k + 1 times, an absolute error ~ eps / s^(k+1), and enters the derivatives of
+    T(x) = A I + B x^ + C x^2 (``tangent_jacobian``, ``tangent_hessian``) multiplying terms of size
+    s^k |v| |p| at least (C'' x x^T (p . x^2 v), C' x w^T, C (v p^T + ...)): error ~ eps / s of the
+    leading term.  Hence the closed forms for s >= 1 only, where that is a few ulps, and below s = 1 the
+    series (term by term derivatives through s^9, whose first dropped term is below 1e-20 relative at
+    s = 1).  Neither bound depends on the dtype, so the switch does not either.  The double where keeps
+    the closed forms at s = 1 where the series is taken.
+    """
+    small = t2 < _TANGENT_SERIES_SWITCH
+    s = jnp.where(small, jnp.ones_like(t2), t2)
+    # One reciprocal and one square root; the rest are products, which XLA fuses into one loop (a quotient
+    # shared by several terms would be a kernel of its own).
+    inv_s = 1 / s
+    inv_t = jnp.sqrt(inv_s)
+    t = s * inv_t
+    a, cos = jnp.sin(t) * inv_t, jnp.cos(t)
+    half_sin = jnp.sin(t / 2)
+    da = (cos - a) * (inv_s / 2)
+    dda = -(a / 2 + 3 * da) * (inv_s / 2)
+    B = 2 * half_sin * half_sin * inv_s
+    dB = (a - 2 * B) * (inv_s / 2)
+    ddB = (da - 4 * dB) * (inv_s / 2)
+    C = (1 - a) * inv_s
+    dC = -(da + C) * inv_s
+    ddC = -(dda + 2 * dC) * inv_s
+    closed = ((B, C), (dB, dC), (ddB, ddC))
+    offsets = (2, 3)  # B, C
+    return tuple(tuple(jnp.where(small, _poly(t2, _alternating_series(o, r)), value)
+                       for o, value in zip(offsets, level)) for r, level in enumerate(closed))
 
 
 # ---------------------------------------------------------------------------
