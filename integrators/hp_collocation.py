@@ -88,7 +88,7 @@ group Runge-Kutta method of order 2s.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from functools import cached_property
 from typing import ClassVar, NamedTuple
 
@@ -99,7 +99,16 @@ import numpy as np
 from integrators import nodes, so3
 from integrators.base import Carry, ImplicitIntegrator, StepInfo
 from integrators.galerkin import euler_lagrange_rk4, galerkin_order
-from integrators.lie_group import CayleyMap, ExpMap, chart_lagrangian
+from integrators.lie_group import (
+    CayleyMap,
+    ChartDynamics,
+    ExpMap,
+    Quadrature,
+    chart_lagrangian,
+    chart_terms,
+    quadrature_gradient,
+    quadrature_hessian,
+)
 from integrators.newton import newton_solve
 from integrators.problems import LagrangianProblem, RigidBodyProblem
 
@@ -264,13 +273,33 @@ class HPPositive(ImplicitIntegrator):
 
 @dataclass(frozen=True)
 class HPLieCollocation(ImplicitIntegrator):
-    """Reverse-order HP spectral collocation on SO(3) in the chart of ``group_map`` (module docstring)."""
+    """Reverse-order HP spectral collocation on SO(3) in the chart of ``group_map`` (module docstring).
+
+    **The structured step.**  With the chart positions and velocities x_j = h sum_i A_ji V^i,
+    v_j = sum_i B_ji V^i at the quadrature points and the closed-form derivatives of the chart Lagrangian
+    there (integrators/lie_group.py, ``chart_terms``: L_x, L_v, L_xx, L_xv, L_vv and the base term
+    b_j = tau(x_j) nu_j with its x-derivative b_x,j), eq. (2') divided by h is
+
+        r_i = sum_j w_j (h A_ji L_x,j + B_ji L_v,j) - b_i lambda,
+        lambda = T(c) u,   u = Pi_k + dS_g,   dS_g = -h sum_j w_j b_j,   c = h sum_i b_i V^i,
+
+    (eq. (1'), with T_R(c)^T = T(c) for both charts), and its Newton Jacobian is
+
+        dr_i/dV^k = sum_j w_j (h^2 A_ji A_jk L_xx + h A_ji B_jk L_xv + h B_ji A_jk L_xv^T + B_ji B_jk L_vv)_j
+                    - b_i (h b_k G(c, u) - h^2 T(c) sum_j w_j b_x,j A_jk),
+
+    G(x, u) = d(T(x) u)/dx (integrators/so3.py).  Then R_{k+1} = R_k tau(c), Pi_{k+1} = T(c)^-T lambda
+    (eq. (3')), T(c)^-1 in closed form.  ``reference=True`` takes the step as first written (the residual
+    from autodiff stage forces and momenta, :meth:`reference_residual`, its ``jacfwd`` Jacobian, the RK4
+    guess of the autodiff chart Lagrangian): the oracle of the structured step.
+    """
 
     group_map: ExpMap | CayleyMap
     stages: int
     node_family: str = "gauss"
     quadrature: str | None = None
     quad_points: int | None = None
+    reference: bool = field(default=False, kw_only=True)
 
     symplectic: ClassVar[bool] = True
     on_group: ClassVar[bool] = True
@@ -280,6 +309,12 @@ class HPLieCollocation(ImplicitIntegrator):
     def chart_scheme(self) -> HPCollocation:
         """The vector-space scheme applied to the chart coordinate (its rule, order and initial guess)."""
         return HPCollocation(self.stages, self.node_family, self.quadrature, self.quad_points, newton=self.newton)
+
+    @cached_property
+    def points(self) -> Quadrature:
+        """x = A V (times h) and v = B V at the rule's points, with its weights."""
+        rule = self.chart_scheme.rule
+        return Quadrature.of(rule.A, rule.B, rule.w)
 
     def __post_init__(self):
         self.chart_scheme  # noqa: B018 -- validates stages, nodes and rule now
@@ -301,22 +336,57 @@ class HPLieCollocation(ImplicitIntegrator):
 
         return jax.grad(potential_part)(jnp.zeros(3))
 
+    def _reference_multiplier(self, problem, R, Pi, V, h):  # eq. (1')
+        c = h * jnp.asarray(self.chart_scheme.rule.b) @ V
+        return self.group_map.right_tangent(c).T @ (Pi + self._base_derivative(problem, R, V, h))
+
+    def reference_residual(self, problem, R, Pi, V, h):
+        """Eq. (2') divided by h, from autodiff stage forces and momenta of the chart Lagrangian."""
+        rule = self.chart_scheme.rule
+        chart = chart_lagrangian(self.group_map, problem, R)
+        _, dS_dV = _stage_terms(chart.lagrangian, rule, jnp.zeros(3), V, h)
+        return dS_dV / h - jnp.asarray(rule.b)[:, None] * self._reference_multiplier(problem, R, Pi, V, h)
+
+    def _structured(self, problem, R, Pi, V, h):
+        """(residual, Jacobian of shape (s, 3, s, 3), Pi_{k+1}) of the structured step (docstring)."""
+        quad, tau, b = self.points, self.group_map, jnp.asarray(self.chart_scheme.rule.b)
+        x, v = h * jnp.asarray(quad.X) @ V, jnp.asarray(quad.Y) @ V
+        terms = jax.vmap(lambda x, v: chart_terms(tau, problem, R, x, v))(x, v)
+        w = jnp.asarray(quad.w)
+        c = h * b @ V
+        s = so3.dot(c, c)
+        k, k_s, _ = tau.left_tangent_coefficients(s)
+        T = so3.tangent_matrix(k, c)
+        u = Pi - h * w @ terms.base
+        lam = so3.dot(T, u)
+        residual = quadrature_gradient(quad, terms, h, 1.0) - b[:, None] * lam
+        dg = -h * h * jnp.einsum("j,jab,jk->akb", w, terms.base_x, jnp.asarray(quad.X))
+        dlam = h * b[None, :, None] * so3.tangent_jacobian(k, k_s, c, u)[:, None, :] + jnp.einsum("ad,dkb->akb", T, dg)
+        jacobian = quadrature_hessian(quad, terms, h, 1.0) - b[:, None, None, None] * dlam[None]
+        T_inv = so3.tangent_matrix(so3.tangent_inverse_coefficients(k, s), c)
+        return residual, jacobian, so3.dot(T_inv.T, lam)
+
+    def residual(self, problem, R, Pi, V, h):
+        """The structured residual: :meth:`reference_residual` from the closed-form chart terms."""
+        return self._structured(problem, R, Pi, V, h)[0]
+
+    def jacobian(self, problem, R, Pi, V, h):
+        """d residual / dV, shape (s, 3, s, 3), assembled as in the class docstring."""
+        return self._structured(problem, R, Pi, V, h)[1]
+
     def step(self, problem, carry, h):
         R, Pi = carry.state
-        tau, rule, zero = self.group_map, self.chart_scheme.rule, jnp.zeros(3)
-        chart = chart_lagrangian(tau, problem, R)
-        b = jnp.asarray(rule.b)
-
-        def multiplier(V):  # eq. (1')
-            c = h * b @ V
-            return tau.right_tangent(c).T @ (Pi + self._base_derivative(problem, R, V, h))
-
-        def residual(V):  # eq. (2'), divided by h
-            _, dS_dV = _stage_terms(chart.lagrangian, rule, zero, V, h)
-            return dS_dV / h - b[:, None] * multiplier(V)
-
-        guess = self.chart_scheme._node_velocity_guess(chart, zero, problem.angular_velocity(Pi), h)
-        sol = newton_solve(residual, guess, self.newton)
-        c = h * b @ sol.x
-        state = (R @ tau(c), jnp.linalg.solve(tau.left_tangent(c).T, multiplier(sol.x)))  # eq. (3')
-        return Carry(state), StepInfo(sol.iterations, sol.residual, sol.converged)
+        tau, zero = self.group_map, jnp.zeros(3)
+        Omega = problem.angular_velocity(Pi)
+        if self.reference:
+            guess = self.chart_scheme._node_velocity_guess(chart_lagrangian(tau, problem, R), zero, Omega, h)
+            sol = newton_solve(lambda V: self.reference_residual(problem, R, Pi, V, h), guess, self.newton)
+            c = h * jnp.asarray(self.chart_scheme.rule.b) @ sol.x
+            Pi_next = jnp.linalg.solve(tau.left_tangent(c).T, self._reference_multiplier(problem, R, Pi, sol.x, h))
+        else:
+            guess = self.chart_scheme._node_velocity_guess(ChartDynamics(tau, problem, R), zero, Omega, h)
+            sol = newton_solve(lambda V: self.residual(problem, R, Pi, V, h), guess, self.newton,
+                               lambda V: self.jacobian(problem, R, Pi, V, h))
+            c = h * jnp.asarray(self.chart_scheme.rule.b) @ sol.x
+            Pi_next = self._structured(problem, R, Pi, sol.x, h)[2]
+        return Carry((R @ tau(c), Pi_next)), StepInfo(sol.iterations, sol.residual, sol.converged)

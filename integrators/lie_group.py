@@ -66,7 +66,8 @@ the structured step is tested against (tests/test_lgvi_structured.py).
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import ClassVar
+from functools import cached_property
+from typing import ClassVar, NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -79,7 +80,8 @@ from integrators.galerkin import GalerkinVI
 from integrators.newton import newton_solve
 from integrators.problems import LagrangianProblem, RigidBodyProblem
 
-__all__ = ["LGVI", "CayleyMap", "ExpMap", "SpectralLieVI", "chart_lagrangian"]
+__all__ = ["LGVI", "CayleyMap", "ChartDynamics", "ChartTerms", "ExpMap", "Quadrature", "SpectralLieVI",
+           "chart_lagrangian", "chart_terms", "quadrature_gradient", "quadrature_hessian"]
 
 
 @register_static
@@ -99,6 +101,19 @@ class ExpMap:
     def right_tangent(self, f):
         """d/dt tau(f) tau(f)^T = hat(dexp_f f')."""
         return so3.dexp_matrix(f)
+
+    def left_tangent_coefficients(self, s):
+        """(A, B, C) of T(f) = dexp_{-f} = A I + B f^ + C f^2 and their first two derivatives in s = |f|^2
+        (the form of so3.tangent_matrix): A = 1, B = -(1 - cos t)/t^2, C = (t - sin t)/t^3 (so3.dexp_coefficients,
+        whose B changes sign with f)."""
+        (B, C), (dB, dC), (ddB, ddC) = so3.dexp_coefficients(s)
+        return (1.0, -B, C), (0.0, -dB, dC), (0.0, -ddB, ddC)
+
+    def map_from_tangent(self, k, f):
+        """exp(f) = I + a f^ + b f^2 from the left tangent's coefficients k = (1, B, C) (no more sines):
+        a = sin t / t = 1 - s C and b = (1 - cos t)/t^2 = -B, s = |f|^2."""
+        _, B, C = k
+        return so3.tangent_matrix((1.0, 1 - so3.dot(f, f) * C, -B), f)
 
     def matrix3(self, f):
         """exp(f) in components (so3.rotation3)."""
@@ -140,6 +155,19 @@ class CayleyMap:
         """d/dt tau(f) tau(f)^T = hat(dcay_f f')."""
         return so3.dcay_matrix(f)
 
+    def left_tangent_coefficients(self, s):
+        """(A, B, C) of T(f) = dcay_{-f} = 4/(4 + s) (I - f^/2) = A I + B f^ + C f^2 and their first two
+        derivatives in s = |f|^2: A = 4/(4 + s), A' = -A^2/4, A'' = A^3/8, B = -A/2, C = 0 (a rational map:
+        no trigonometric functions, no series)."""
+        A = 4 / (4 + s)
+        dA, ddA = -A * A / 4, A * A * A / 8
+        return (A, -A / 2, 0.0), (dA, -dA / 2, 0.0), (ddA, -ddA / 2, 0.0)
+
+    def map_from_tangent(self, k, f):
+        """cay(f) = I + A f^ + (A/2) f^2 from the left tangent's coefficients k = (A, -A/2, 0)."""
+        A, B, _ = k
+        return so3.tangent_matrix((1.0, A, -B), f)
+
     def matrix3(self, f):
         """cay(f) in components (so3.rotation3)."""
         a = 4 / (4 + so3.dot3(f, f))
@@ -172,6 +200,137 @@ def chart_lagrangian(group_map, problem, R) -> LagrangianProblem:
         return 0.5 * Omega @ J @ Omega - V
 
     return LagrangianProblem(lagrangian, dim=3)
+
+
+class ChartTerms(NamedTuple):
+    """The derivatives of the chart Lagrangian L_k(x, v) = 1/2 (T(x) v)^T J (T(x) v) - V(R tau(x)) at one
+    point, and the base-point term of the potential (:func:`chart_terms`)."""
+
+    Lx: jax.Array  # (3,) dL/dx
+    Lv: jax.Array  # (3,) dL/dv
+    Lxx: jax.Array  # (3, 3) d^2 L / dx dx
+    Lxv: jax.Array  # (3, 3) d^2 L / dx_a dv_b (rows x, columns v)
+    Lvv: jax.Array  # (3, 3) d^2 L / dv dv
+    base: jax.Array  # (3,) tau(x) nu: d/de V(R exp(e) tau(x)) at e = 0
+    base_x: jax.Array  # (3, 3) d(tau(x) nu)/dx
+
+
+def chart_terms(group_map, problem, R, x, v) -> ChartTerms:
+    """First and second derivatives of :func:`chart_lagrangian`'s L_k at (x, v), in closed form.
+
+    With T = T(x) the left-trivialized tangent of tau, Omega = T v, P = J Omega, and (integrators/so3.py,
+    the tangent maps' algebra) G(x, v) = d(T(x) v)/dx, N(x, p) = d^2(p^T T(x) v)/dx dv and
+    H(x, v, p) = d^2(p^T T(x) v)/dx^2, the kinetic part K = Omega^T J Omega / 2 has
+
+        K_v = T^T P,   K_x = G^T P,   K_vv = T^T J T,   K_xv = G^T J T + N(x, P),   K_xx = G^T J G + H(x, v, P).
+
+    The potential part U(x) = V(Q), Q = R tau(x): since d tau/dx_b = tau hat(T e_b), U_x = T^T nu with
+    nu = d/de V(Q exp(e)) = -M(Q) (the moment of RigidBodyProblem: tr(dV^T Q e^) = -M . e), and
+
+        U_xx = N(x, nu)^T + T^T Kn T,   Kn = d/de nu(Q exp(e)) at e = 0,
+
+    (the first term from d_b T_ca nu_c, the second from d_b nu(Q(x)) = Kn T e_b); Kn by forward-mode
+    autodiff of the problem's moment along Q (I + e^), a curve tangent to Q exp(e) (the moment is then
+    differentiated once, analytically where the problem gives ``analytic_moment``).  Then
+    L_x = K_x - U_x, L_xx = K_xx - U_xx, the v-derivatives as K's.
+
+    The base point: R exp(e) tau(x) = Q exp(tau^T e), so d/de V(R exp(e) tau(x)) = tau nu, and with
+    d tau/dx_b = tau hat(T e_b), d(tau nu)/dx = tau (Kn - nu^) T (hat(T e_b) nu = -nu^ T e_b).
+    Free body: the potential terms are zero.
+    """
+    dot, J = so3.dot, problem.J
+    k, k_s, k_ss = group_map.left_tangent_coefficients(dot(x, x))
+    T, G = so3.tangent_matrix(k, x), so3.tangent_jacobian(k, k_s, x, v)
+    JT, JG = dot(J, T), dot(J, G)
+    P = dot(JT, v)
+    Lx, Lv = dot(P, G), dot(P, T)  # G^T P, T^T P
+    Lxx = dot(G.T, JG) + so3.tangent_hessian(k, k_s, k_ss, x, v, P)
+    Lxv = dot(G.T, JT) + so3.tangent_mixed(k, k_s, x, P)
+    Lvv = dot(T.T, JT)
+    if problem.potential is None:
+        return ChartTerms(Lx, Lv, Lxx, Lxv, Lvv, jnp.zeros(3), jnp.zeros((3, 3)))
+    F = group_map.map_from_tangent(k, x)
+    Q = dot(R, F)
+    nu = -problem.moment(Q)
+    Kn = -jax.jacfwd(lambda e: problem.moment(Q + dot(Q, so3.hat(e))))(jnp.zeros(3))
+    U_x = dot(nu, T)
+    U_xx = so3.tangent_mixed(k, k_s, x, nu).T + dot(T.T, dot(Kn, T))
+    base, base_x = dot(F, nu), dot(F, dot(Kn - so3.hat(nu), T))
+    return ChartTerms(Lx - U_x, Lv, Lxx - U_xx, Lxv, Lvv, base, base_x)
+
+
+@dataclass(frozen=True)
+class ChartDynamics:
+    """The rigid body in the chart x -> R tau(x), in closed form: the structured stand-in for
+    :func:`chart_lagrangian`'s LagrangianProblem where the RK4 initial guesses (integrators/galerkin.py,
+    ``euler_lagrange_rk4``) take ``velocity`` and ``acceleration`` from it.
+
+    The chart curve R(t) = R tau(x(t)) has body velocity Omega = T(x) x', and the Euler-Lagrange
+    equations of L_k are the rigid body's, J Omega' = J Omega x Omega + M(R tau(x)) (RigidBodyProblem;
+    Holm, Marsden & Ratiu, Adv. Math. 137, 1998, Euler-Poincare reduction).  With
+    Omega' = T x'' + G(x, x') x' (G = d(T(x) v)/dx, integrators/so3.py),
+
+        x'' = T^-1 (J^-1 (J Omega x Omega + M) - G(x, x') x'),
+
+    and the Legendre transform L_v = T^T J T v = p gives v = T^-1 J^-1 T^-T p; T^-1 in closed form
+    (so3.tangent_inverse_coefficients).
+    """
+
+    group_map: ExpMap | CayleyMap
+    problem: RigidBodyProblem
+    R: jax.Array
+
+    def _inverse_tangent(self, k, x):
+        s = so3.dot(x, x)
+        return so3.tangent_matrix(so3.tangent_inverse_coefficients(k, s), x)
+
+    def velocity(self, x, p):
+        k = self.group_map.left_tangent_coefficients(so3.dot(x, x))[0]
+        T_inv = self._inverse_tangent(k, x)
+        return so3.dot(T_inv, so3.dot(jnp.asarray(self.problem.inverse_inertia), so3.dot(p, T_inv)))
+
+    def acceleration(self, x, v):
+        dot, tau, problem = so3.dot, self.group_map, self.problem
+        k, k_s, _ = tau.left_tangent_coefficients(dot(x, x))
+        Omega = dot(so3.tangent_matrix(k, x), v)
+        M = problem.moment(dot(self.R, tau.map_from_tangent(k, x)))
+        Omega_dot = dot(jnp.asarray(problem.inverse_inertia), jnp.cross(dot(problem.J, Omega), Omega) + M)
+        return dot(self._inverse_tangent(k, x), Omega_dot - dot(so3.tangent_jacobian(k, k_s, x, v), v))
+
+
+class Quadrature(NamedTuple):
+    """The points x_i = sum_j X_ij u_j and velocities v_i = sum_j Y_ij u_j (i = 1..r quadrature points, u_j
+    the unknowns), the weights w_i, and W = the products of :func:`quadrature_hessian`, all constants."""
+
+    X: np.ndarray  # (r, m)
+    Y: np.ndarray  # (r, m)
+    w: np.ndarray  # (r,)
+    W: np.ndarray  # (r, 4, m, m): w_i X_ij X_ik, w_i X_ij Y_ik, w_i Y_ij X_ik, w_i Y_ij Y_ik
+
+    @staticmethod
+    def of(X, Y, w) -> Quadrature:
+        X, Y, w = (np.asarray(a, dtype=np.float64) for a in (X, Y, w))
+        pairs = [(X, X), (X, Y), (Y, X), (Y, Y)]
+        W = np.stack([w[:, None, None] * a[:, :, None] * b[:, None, :] for a, b in pairs], axis=1)
+        return Quadrature(X, Y, w, W)
+
+
+def quadrature_gradient(quad: Quadrature, terms: ChartTerms, sx, sy):
+    """d/du_j of sum_i w_i L(x_i, v_i) with x = sx X u, v = sy Y u: sum_i w_i (sx X_ij L_x,i + sy Y_ij L_v,i),
+    shape (m, 3)."""
+    w = jnp.asarray(quad.w)[:, None]
+    return sx * (jnp.asarray(quad.X).T @ (w * terms.Lx)) + sy * (jnp.asarray(quad.Y).T @ (w * terms.Lv))
+
+
+def quadrature_hessian(quad: Quadrature, terms: ChartTerms, sx, sy):
+    """d^2/du_j du_k of sum_i w_i L(x_i, v_i) with x = sx X u, v = sy Y u, shape (m, 3, m, 3):
+
+        sum_i w_i (sx^2 X_ij X_ik L_xx + sx sy X_ij Y_ik L_xv + sx sy Y_ij X_ik L_xv^T + sy^2 Y_ij Y_ik L_vv)_i,
+
+    one contraction of the constant products W with the four blocks."""
+    Lxv_t = jnp.swapaxes(terms.Lxv, 1, 2)
+    blocks = jnp.stack([sx * sx * terms.Lxx, sx * sy * terms.Lxv, sx * sy * Lxv_t, sy * sy * terms.Lvv], axis=1)
+    return jnp.einsum("ipjk,ipab->jakb", quad.W, blocks)
 
 
 @dataclass(frozen=True)
@@ -255,10 +414,36 @@ class SpectralLieVI(ImplicitIntegrator):
     the spatial momentum map is kept when V is invariant.  exp and Cayley
     charts span different curves, hence are different methods.  The error
     falls geometrically in n for analytic solutions.
+
+    **The structured step.**  With x_i = sum_j Phi_ij c_j, v_i = sum_j Phi'_ij c_j / h at the Gauss points
+    (Phi, Phi' the basis values and slopes, c_0's column dropped) and the closed-form derivatives of the
+    chart Lagrangian there (:func:`chart_terms`: L_x, L_v, L_xx, L_xv, L_vv, and the base term b_i =
+    tau(x_i) nu_i with its x-derivative b_x,i),
+
+        dS/dc_j = h sum_i w_i (Phi_ij L_x,i + Phi'_ij L_v,i / h),
+        d^2S/dc_j dc_k = h sum_i w_i (Phi_ij Phi_ik L_xx + Phi_ij Phi'_ik L_xv / h + Phi'_ij Phi_ik L_xv^T / h
+                                      + Phi'_ij Phi'_ik L_vv / h^2)_i,
+        dS_base = d/de S(R_k exp(e), c) = -h sum_i w_i b_i   (only V depends on R_k).
+
+    For both charts the right-trivialized tangent is T(x)^T (dexp_x = dexp_{-x}^T, likewise dcay), so
+
+        D_1 L_d = dS_base - T(c_n)^-1 dS/dc_n,   D_2 L_d = T(c_n)^-T dS/dc_n,
+
+    and with y = T(c_n)^-1 dS/dc_n, d y / dc_n = T^-1 (d(dS/dc_n)/dc_n - G(c_n, y)) (from T y = dS/dc_n,
+    G(x, u) = d(T(x) u)/dx, integrators/so3.py), the Newton Jacobian of the residual
+    (Pi_k + D_1 L_d, dS/dc_1, ..., dS/dc_{n-1}) is, block by block,
+
+        d(Pi_k + D_1 L_d)/dc_k = -h sum_i w_i b_x,i Phi_ik - T(c_n)^-1 (d^2S/dc_n dc_k - [k = n] G(c_n, y)),
+        d(dS/dc_j)/dc_k = d^2S/dc_j dc_k.
+
+    ``reference=True`` takes the step as first written: the residual by autodiff of the action
+    (:meth:`reference_residual`), its ``jacfwd`` Jacobian and the RK4 guess of the autodiff chart
+    Lagrangian, the oracle the structured step is tested against (tests/test_spectral_lie_structured.py).
     """
 
     group_map: ExpMap | CayleyMap
     n_points: int  # n: degree n - 1, n Gauss points
+    reference: bool = field(default=False, kw_only=True)
 
     symplectic: ClassVar[bool] = True
     on_group: ClassVar[bool] = True
@@ -276,6 +461,12 @@ class SpectralLieVI(ImplicitIntegrator):
     def galerkin(self) -> GalerkinVI:
         """The polynomial space and quadrature (its basis, and its RK4 initial guess in the chart)."""
         return GalerkinVI(self.n_points - 1, "modal", "gauss", self.n_points, newton=self.newton)
+
+    @cached_property
+    def quadrature(self) -> Quadrature:
+        """x = Phi c, v = Phi' c (times 1/h) at the Gauss points, for c = c_1..c_n (c_0 = 0 dropped)."""
+        basis = self.galerkin._basis
+        return Quadrature.of(basis.values[:, 1:], basis.slopes[:, 1:], basis.weights)
 
     def action(self, problem, R, coeffs, h):
         """S(R_k, c) for coefficients c of shape (n, 3) (c_0 = 0 is prepended)."""
@@ -299,19 +490,50 @@ class SpectralLieVI(ImplicitIntegrator):
         D2 = jnp.linalg.solve(self.group_map.left_tangent(end).T, dS_end)
         return D1, D2
 
+    def reference_residual(self, problem, R, Pi, coeffs, h):
+        """(Pi + D_1 L_d, dS/dc_1..dS/dc_{n-1}) by autodiff of :meth:`action`, shape (n - 1, 3)."""
+        D1, _ = self._legendre_transforms(problem, R, coeffs, h)
+        return jnp.concatenate([(Pi + D1)[None], jax.grad(self.action, argnums=2)(problem, R, coeffs, h)[:-1]])
+
+    def _structured(self, problem, R, Pi, coeffs, h):
+        """(residual, Jacobian of shape (n - 1, 3, n - 1, 3), D_2 L_d) of the structured step (docstring)."""
+        quad, tau = self.quadrature, self.group_map
+        x, v = jnp.asarray(quad.X) @ coeffs, jnp.asarray(quad.Y) @ coeffs / h
+        terms = jax.vmap(lambda x, v: chart_terms(tau, problem, R, x, v))(x, v)
+        dS = h * quadrature_gradient(quad, terms, 1.0, 1 / h)
+        d2S = h * quadrature_hessian(quad, terms, 1.0, 1 / h)
+        w = jnp.asarray(quad.w)
+        end = coeffs[-1]
+        k, k_s, _ = tau.left_tangent_coefficients(end @ end)
+        T_inv = so3.tangent_matrix(so3.tangent_inverse_coefficients(k, end @ end), end)
+        y = T_inv @ dS[-1]
+        residual = jnp.concatenate([(Pi - h * w @ terms.base - y)[None], dS[:-1]])
+        d_end = d2S[-1].at[:, -1, :].add(-so3.tangent_jacobian(k, k_s, end, y))
+        d_base = -h * jnp.einsum("i,iab,ik->akb", w, terms.base_x, jnp.asarray(quad.X))
+        jacobian = jnp.concatenate([(d_base - jnp.einsum("ad,dkb->akb", T_inv, d_end))[None], d2S[:-1]])
+        return residual, jacobian, T_inv.T @ dS[-1]
+
+    def residual(self, problem, R, Pi, coeffs, h):
+        """The structured residual: :meth:`reference_residual` from the closed-form chart terms."""
+        return self._structured(problem, R, Pi, coeffs, h)[0]
+
+    def jacobian(self, problem, R, Pi, coeffs, h):
+        """d residual / d coeffs, shape (n - 1, 3, n - 1, 3), assembled as in the class docstring."""
+        return self._structured(problem, R, Pi, coeffs, h)[1]
+
     def solve_step(self, problem, R, Pi, h):
         """Chart coefficients c_1..c_n of the step from (R, Pi), the next state, and the Newton result."""
-        dS = jax.grad(self.action, argnums=2)
-
-        def residual(coeffs):
-            D1, _ = self._legendre_transforms(problem, R, coeffs, h)
-            return jnp.concatenate([(Pi + D1)[None], dS(problem, R, coeffs, h)[:-1]])
-
-        chart = chart_lagrangian(self.group_map, problem, R)
-        guess = self.galerkin._initial_guess(chart, jnp.zeros(3), Pi, h)[1:]
-        sol = newton_solve(residual, guess, self.newton)
-        _, D2 = self._legendre_transforms(problem, R, sol.x, h)
-        return sol.x, (R @ self.group_map(sol.x[-1]), D2), sol
+        if self.reference:
+            chart = chart_lagrangian(self.group_map, problem, R)
+            guess = self.galerkin._initial_guess(chart, jnp.zeros(3), Pi, h)[1:]
+            sol = newton_solve(lambda c: self.reference_residual(problem, R, Pi, c, h), guess, self.newton)
+            _, Pi_next = self._legendre_transforms(problem, R, sol.x, h)
+        else:
+            guess = self.galerkin._initial_guess(ChartDynamics(self.group_map, problem, R), jnp.zeros(3), Pi, h)[1:]
+            sol = newton_solve(lambda c: self.residual(problem, R, Pi, c, h), guess, self.newton,
+                               lambda c: self.jacobian(problem, R, Pi, c, h))
+            Pi_next = self._structured(problem, R, Pi, sol.x, h)[2]
+        return sol.x, (R @ self.group_map(sol.x[-1]), Pi_next), sol
 
     def step(self, problem, carry, h):
         R, Pi = carry.state
