@@ -109,7 +109,7 @@ from integrators.lie_group import (
     quadrature_gradient,
     quadrature_hessian,
 )
-from integrators.newton import newton_solve
+from integrators.newton import NewtonSettings, newton_solve
 from integrators.problems import LagrangianProblem, RigidBodyProblem
 
 __all__ = ["NODES", "HPCollocation", "HPLieCollocation", "HPPositive"]
@@ -300,6 +300,8 @@ class HPLieCollocation(ImplicitIntegrator):
     quadrature: str | None = None
     quad_points: int | None = None
     reference: bool = field(default=False, kw_only=True)
+    # One Jacobian per step, as for the spectral Lie group VI (tests/benchmarks/test_lie_group_bench.py).
+    newton: NewtonSettings = field(default=NewtonSettings(jacobian="simplified"), kw_only=True)
 
     symplectic: ClassVar[bool] = True
     on_group: ClassVar[bool] = True

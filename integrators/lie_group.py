@@ -77,7 +77,7 @@ from jax.tree_util import register_static
 from integrators import so3
 from integrators.base import Carry, ConvergenceError, ImplicitIntegrator, StepInfo
 from integrators.galerkin import GalerkinVI
-from integrators.newton import newton_solve
+from integrators.newton import NewtonSettings, newton_solve
 from integrators.problems import LagrangianProblem, RigidBodyProblem
 
 __all__ = ["LGVI", "CayleyMap", "ChartDynamics", "ChartTerms", "ExpMap", "Quadrature", "SpectralLieVI",
@@ -438,12 +438,15 @@ class SpectralLieVI(ImplicitIntegrator):
 
     ``reference=True`` takes the step as first written: the residual by autodiff of the action
     (:meth:`reference_residual`), its ``jacfwd`` Jacobian and the RK4 guess of the autodiff chart
-    Lagrangian, the oracle the structured step is tested against (tests/test_spectral_lie_structured.py).
+    Lagrangian, the oracle the structured step is tested against (tests/test_lie_chart_structured.py).
     """
 
     group_map: ExpMap | CayleyMap
     n_points: int  # n: degree n - 1, n Gauss points
     reference: bool = field(default=False, kw_only=True)
+    # One Jacobian per step: from the RK4 guess the iterations are as many as full Newton's, each a
+    # residual and a solve instead of an assembly and an LU (tests/benchmarks/test_lie_group_bench.py).
+    newton: NewtonSettings = field(default=NewtonSettings(jacobian="simplified"), kw_only=True)
 
     symplectic: ClassVar[bool] = True
     on_group: ClassVar[bool] = True
