@@ -2,27 +2,30 @@
 
     pytest tests/benchmarks/test_lie_group_bench.py --benchmark-enable
 
-Per-step cost is measured warm on the free rigid body and on the regular 3D
-pendulum, 10^4 steps for the LGVIs and RK4; the spectral Lie group VIs take
-the seed's setting (h = 0.6, 20 steps, t = 12, regular pendulum) for
-N = 5, 10, 20 nodes in each chart; the HP Lie group collocation methods
-the free body at h = 0.1, 1000 steps, s = 2 and 4; the ensemble case integrates N initial conditions of
-the 3D pendulum at once with integrators.solve_ensemble (N = 10^4 by default; 10^5 with -m slow), fixed
-and adaptive Newton, interleaved with a hand-written kernel of the same map (the yardstick), and records
-sample-steps per second of each and the ratios.
+Per-step cost is measured warm on the free rigid body and on the regular 3D pendulum, 10^4 steps for the
+LGVIs and RK4; the spectral Lie group VIs take the seed's setting (h = 0.6, 20 steps, t = 12, regular
+pendulum) for N = 5, 10, 20 nodes in each chart; the HP Lie group collocation methods the free body at
+h = 0.1, 1000 steps, s = 2 and 4.  Both families' structured steps are timed interleaved with their
+autodiff reference paths (and with full Newton), and the spectral step's pieces (map, tangent, its
+derivatives, potential, assembly, solve, guess) at N = 20 apart (-m slow).  The ensemble case integrates
+N initial conditions of the 3D pendulum at once with integrators.solve_ensemble (N = 10^4 by default;
+10^5 with -m slow), fixed and adaptive Newton, interleaved with a hand-written kernel of the same map
+(the yardstick), and records sample-steps per second of each and the ratios.
 """
 
 import time
+from dataclasses import replace
 
 import jax
 import jax.numpy as jnp
+import jax.scipy.linalg
 import numpy as np
 import pytest
 from jax import lax
 
 import integrators
 from integrators import NewtonSettings, RigidBodyProblem, integrate, so3
-from integrators.lie_group import LGVI, CayleyMap
+from integrators.lie_group import LGVI, CayleyMap, ChartDynamics, chart_lagrangian, chart_terms, quadrature_hessian
 from suites import pendulum3d, rigid_body
 
 SUITES = {"rigid_body": (rigid_body.make, 0.1), "pendulum3d_regular": (pendulum3d.make_regular, 0.05)}
@@ -50,20 +53,142 @@ def test_per_step_cost(benchmark, name, suite_name):
         assert summary["max_orthogonality_error"] < 1e-13
 
 
+def _structured_against_reference(benchmark, suite_name, suite, name, h, steps):
+    """The structured step (closed-form Jacobian, simplified Newton: the default), the same with full Newton,
+    and the autodiff path as first written (reference=True, jacfwd Jacobian, full Newton), as jitted scans
+    timed interleaved (5 rounds, minima, compile apart).  Records per-step cost, compile time and Newton
+    iterations of each and the ratios; checks that all three end where the reference does (a few ulps per
+    step of equations solved to round-off, accumulated with the linear error growth of a regular orbit over
+    <= 1000 steps: 1e-12) and stay on SO(3)."""
+    structured = integrators.get(name)
+    contenders = {"structured": structured, "structured_full_newton": replace(structured, newton=NewtonSettings()),
+                  "reference": replace(structured, reference=True, newton=NewtonSettings())}
+    problem = suite.problems[0]
+    scans = {key: jax.jit(lambda R, Pi, m=m: integrators.solve(m, problem, (R, Pi), h, steps))
+             for key, m in contenders.items()}
+    state0 = tuple(jnp.asarray(x) for x in suite.state0)
+    outputs, wall, compile_s = benchmark.pedantic(_interleaved, args=(scans, state0, 5), rounds=1, iterations=1)
+    per_step_us = {key: w / steps * 1e6 for key, w in wall.items()}
+    benchmark.extra_info.update({
+        "suite": suite_name, "integrator": name, "h": h, "steps": steps,
+        **{f"per_step_us_{key}": t for key, t in per_step_us.items()},
+        **{f"compile_s_{key}": c for key, c in compile_s.items()},
+        **{f"newton_iterations_mean_{key}": float(np.mean(out[1].iterations)) for key, out in outputs.items()},
+        "per_step_us": per_step_us["structured"],
+        "reference_over_structured": per_step_us["reference"] / per_step_us["structured"],
+        "full_newton_over_simplified": per_step_us["structured_full_newton"] / per_step_us["structured"],
+    })
+    (R_ref, Pi_ref), _ = outputs["reference"]
+    for (R, Pi), info in outputs.values():
+        assert bool(np.all(info.converged))
+        np.testing.assert_allclose(R, R_ref, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(Pi, Pi_ref, rtol=0, atol=1e-12 * float(np.max(np.abs(Pi_ref))))
+        assert float(np.max(jax.vmap(so3.orthogonality_error)(R))) < 1e-13
+    return outputs["structured"][0]
+
+
 @pytest.mark.parametrize("nodes", [5, 10, pytest.param(20, marks=pytest.mark.slow)])
 @pytest.mark.parametrize("chart", ["exp", "cayley"])
 def test_spectral_lie_per_step_cost(benchmark, chart, nodes):
-    _, summary = _timed_run(benchmark, "pendulum3d_regular", pendulum3d.make_regular(),
-                            f"spectral-lie-{chart}-{nodes}", 0.6, 20, rounds=5)
-    assert summary["max_orthogonality_error"] < 1e-13
+    _structured_against_reference(benchmark, "pendulum3d_regular", pendulum3d.make_regular(),
+                                  f"spectral-lie-{chart}-{nodes}", 0.6, 20)
 
 
 @pytest.mark.parametrize("stages", [2, pytest.param(4, marks=pytest.mark.slow)])
 @pytest.mark.parametrize("chart", ["exp", "cayley"])
 def test_hp_lie_per_step_cost(benchmark, chart, stages):
-    _, summary = _timed_run(benchmark, "rigid_body", rigid_body.make(), f"hp-lie-{chart}-{stages}", 0.1, 1000,
-                            rounds=3)
-    assert summary["max_orthogonality_error"] < 1e-13 and summary["max_rel_casimir_error"] < 1e-13
+    suite = rigid_body.make()
+    R, Pi = _structured_against_reference(benchmark, "rigid_body", suite, f"hp-lie-{chart}-{stages}", 0.1, 1000)
+    _, summary = suite.metrics(0.1 * np.arange(1001), np.asarray(R), np.asarray(Pi))
+    assert summary["max_rel_casimir_error"] < 1e-13
+
+
+def _structured_pieces(method, problem, R, Pi, h):
+    """The structured step's pieces at the N Gauss points of its converged step from (R, Pi), as jitted
+    functions with their arguments: the map tau, the tangent T and G = d(T v)/dx, those and the second
+    derivatives N and H, the potential's moment and its derivative, all chart terms, the Hessian assembly,
+    the residual, residual and Jacobian, LU factor and solve of the Jacobian, the RK4 guess, the step."""
+    tau, quad = method.group_map, method.quadrature
+    c, _, _ = jax.jit(method.solve_step, static_argnums=0)(problem, R, Pi, h)
+    x, v = jnp.asarray(quad.X) @ c, jnp.asarray(quad.Y) @ c / h
+
+    def coefficients(x):
+        return tau.left_tangent_coefficients(so3.dot(x, x))
+
+    def tangent(x, v):
+        k, k_s, _ = coefficients(x)
+        return so3.tangent_matrix(k, x), so3.tangent_jacobian(k, k_s, x, v)
+
+    def tangent_and_derivatives(x, v):
+        k, k_s, k_ss = coefficients(x)
+        return (*tangent(x, v), so3.tangent_mixed(k, k_s, x, v), so3.tangent_hessian(k, k_s, k_ss, x, v, v))
+
+    def potential(R, x):
+        Q = so3.dot(R, tau.map_from_tangent(coefficients(x)[0], x))
+        return problem.moment(Q), jax.jacfwd(lambda e: problem.moment(Q + so3.dot(Q, so3.hat(e))))(jnp.zeros(3))
+
+    def terms(R, x, v):
+        return jax.vmap(lambda x, v: chart_terms(tau, problem, R, x, v))(x, v)
+
+    jacobian = method.jacobian(problem, R, Pi, c, h).reshape(c.size, c.size)
+    lu = jax.scipy.linalg.lu_factor(jacobian)
+    pieces = {
+        "map": (jax.vmap(lambda x: tau.map_from_tangent(coefficients(x)[0], x)), (x,)),
+        "tangent": (jax.vmap(tangent), (x, v)),
+        "tangent_and_derivatives": (jax.vmap(tangent_and_derivatives), (x, v)),
+        "potential": (jax.vmap(potential, in_axes=(None, 0)), (R, x)),
+        "chart_terms": (terms, (R, x, v)),
+        "assembly": (lambda t: quadrature_hessian(quad, t, 1.0, 1 / h), (jax.jit(terms)(R, x, v),)),
+        "residual": (lambda c: method.residual(problem, R, Pi, c, h), (c,)),
+        "residual_and_jacobian": (lambda c: method._structured(problem, R, Pi, c, h)[:2], (c,)),
+        "lu_factor": (jax.scipy.linalg.lu_factor, (jacobian,)),
+        "lu_solve": (jax.scipy.linalg.lu_solve, (lu, jnp.ones(c.size))),
+        "guess": (lambda R, Pi: method.galerkin._initial_guess(ChartDynamics(tau, problem, R), jnp.zeros(3), Pi, h),
+                  (R, Pi)),
+        "step": (lambda R, Pi: method.solve_step(problem, R, Pi, h)[1], (R, Pi)),
+    }
+    return pieces, c
+
+
+@pytest.mark.slow
+def test_spectral_lie_cost_breakdown(benchmark):
+    # N = 20, h = 0.6, the regular pendulum's initial state; each piece of both charts timed in isolation
+    # (jitted, 20 calls a round, all interleaved, 5 rounds, minima), the reference's residual, jacfwd Jacobian,
+    # guess and step beside: extra_info has "<chart>_<piece>_us".
+    suite, h = pendulum3d.make_regular(), 0.6
+    problem, (R, Pi) = suite.problems[0], (jnp.asarray(x) for x in suite.state0)
+    functions, args, converged = {}, {}, {}
+    for chart in ("exp", "cayley"):
+        method = integrators.get(f"spectral-lie-{chart}-20")
+        reference = replace(method, reference=True, newton=NewtonSettings())
+        pieces, c = _structured_pieces(method, problem, R, Pi, h)
+        pieces |= {
+            "reference_residual": (lambda c, m=reference: m.reference_residual(problem, R, Pi, c, h), (c,)),
+            "reference_jacobian": (jax.jacfwd(lambda c, m=reference: m.reference_residual(problem, R, Pi, c, h)),
+                                   (c,)),
+            "reference_guess": (lambda R, Pi, m=reference: m.galerkin._initial_guess(
+                chart_lagrangian(m.group_map, problem, R), jnp.zeros(3), Pi, h), (R, Pi)),
+            "reference_step": (lambda R, Pi, m=reference: m.solve_step(problem, R, Pi, h)[1], (R, Pi)),
+        }
+        functions |= {f"{chart}_{key}": jax.jit(fn) for key, (fn, _) in pieces.items()}
+        args |= {f"{chart}_{key}": a for key, (_, a) in pieces.items()}
+        converged[chart] = c
+    outputs, wall = benchmark.pedantic(_interleaved_calls, args=(functions, args, 5, 20), rounds=1, iterations=1)
+    benchmark.extra_info.update({"nodes": 20, "h": h, **{f"{key}_us": w * 1e6 for key, w in wall.items()},
+                                 "exp_over_cayley_step": wall["exp_step"] / wall["cayley_step"],
+                                 "exp_over_cayley_reference_step": wall["exp_reference_step"]
+                                 / wall["cayley_reference_step"]})
+    # What was timed is what the step uses: at the converged coefficients the residual is at round-off and
+    # equals the reference's, the Jacobian is the reference's jacfwd (tests/test_lie_chart_structured.py), and
+    # the steps end at the same state.
+    for chart in ("exp", "cayley"):
+        residual, jacobian = outputs[f"{chart}_residual_and_jacobian"]
+        np.testing.assert_allclose(residual, outputs[f"{chart}_reference_residual"], rtol=0, atol=1e-13)
+        assert float(np.max(np.abs(residual))) <= 1e-12
+        reference_jacobian = outputs[f"{chart}_reference_jacobian"]
+        assert float(np.max(np.abs(jacobian - reference_jacobian))) <= 1e-12 * float(np.max(np.abs(jacobian)))
+        for a, b in zip(outputs[f"{chart}_step"], outputs[f"{chart}_reference_step"]):
+            np.testing.assert_allclose(a, b, rtol=0, atol=1e-13)
 
 
 # --- Ensemble throughput: integrators.solve_ensemble against a hand-written kernel of the same map ---------
@@ -125,6 +250,21 @@ def _yardstick(R, Pi, h, n_steps, iterations):
     state = lax.fori_loop(0, n_steps, step, (*(R[:, i, j] for i in range(3) for j in range(3)),
                                              *(Pi[:, i] for i in range(3))))
     return jnp.stack(state[:9], axis=-1).reshape(-1, 3, 3), jnp.stack(state[9:], axis=-1)
+
+
+def _interleaved_calls(functions, args, rounds, calls):
+    """Compile each function apart, then ``rounds`` rounds of ``calls`` warm calls each, in turn: (outputs,
+    minimum wall time of one call per function)."""
+    outputs = {key: jax.block_until_ready(fn(*args[key])) for key, fn in functions.items()}
+    best = dict.fromkeys(functions, np.inf)
+    for _ in range(rounds):
+        for key, fn in functions.items():
+            t0 = time.perf_counter()
+            for _ in range(calls):
+                out = fn(*args[key])
+            jax.block_until_ready(out)
+            best[key] = min(best[key], (time.perf_counter() - t0) / calls)
+    return outputs, best
 
 
 def _interleaved(contenders, args, rounds):
