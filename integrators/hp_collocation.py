@@ -291,7 +291,8 @@ class HPLieCollocation(ImplicitIntegrator):
     G(x, u) = d(T(x) u)/dx (integrators/so3.py).  Then R_{k+1} = R_k tau(c), Pi_{k+1} = T(c)^-T lambda
     (eq. (3')), T(c)^-1 in closed form.  ``reference=True`` takes the step as first written (the residual
     from autodiff stage forces and momenta, :meth:`reference_residual`, its ``jacfwd`` Jacobian, the RK4
-    guess of the autodiff chart Lagrangian): the oracle of the structured step.
+    guess of the autodiff chart Lagrangian; the method's Newton settings): the oracle of the structured
+    step (tests/test_lie_chart_structured.py).
     """
 
     group_map: ExpMap | CayleyMap

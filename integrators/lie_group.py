@@ -438,7 +438,8 @@ class SpectralLieVI(ImplicitIntegrator):
 
     ``reference=True`` takes the step as first written: the residual by autodiff of the action
     (:meth:`reference_residual`), its ``jacfwd`` Jacobian and the RK4 guess of the autodiff chart
-    Lagrangian, the oracle the structured step is tested against (tests/test_lie_chart_structured.py).
+    Lagrangian (with the method's Newton settings; as first written they were full Newton), the oracle
+    the structured step is tested against (tests/test_lie_chart_structured.py).
     """
 
     group_map: ExpMap | CayleyMap
@@ -462,8 +463,14 @@ class SpectralLieVI(ImplicitIntegrator):
 
     @property
     def galerkin(self) -> GalerkinVI:
-        """The polynomial space and quadrature (its basis, and its RK4 initial guess in the chart)."""
-        return GalerkinVI(self.n_points - 1, "modal", "gauss", self.n_points, newton=self.newton)
+        """The polynomial space and quadrature (its basis, and its RK4 initial guess in the chart).
+
+        The structured step's guess takes 4 RK4 substeps to each node, the reference's 8: with the
+        iterations of simplified Newton as cheap as they are, half the guess costs less than the
+        iteration or none it adds (0.74-0.85x per step at N = 5 and 20, both charts, measured
+        interleaved; 2 substeps cost as much again in iterations and converge from fewer states)."""
+        return GalerkinVI(self.n_points - 1, "modal", "gauss", self.n_points, newton=self.newton,
+                          guess_substeps=8 if self.reference else 4)
 
     @cached_property
     def quadrature(self) -> Quadrature:
