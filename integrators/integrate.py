@@ -247,6 +247,9 @@ def integrate(method, problem, state0, h, n_steps, *, segment_steps: int | None 
 
 def _first_non_finite(q, p) -> int | None:
     """The index of the first state with a non-finite entry, or None."""
+    with np.errstate(over="ignore"):  # a sum that overflows falls through to the exact test
+        if np.isfinite(np.sum(q)) and np.isfinite(np.sum(p)):  # any nan or inf makes the sum non-finite
+            return None
     finite = np.isfinite(q).reshape(len(q), -1).all(axis=1) & np.isfinite(p).reshape(len(p), -1).all(axis=1)
     return None if finite.all() else int(np.argmin(finite))
 
