@@ -7,7 +7,8 @@ Solves F(x) = 0 for x of any shape (flattened internally) by
 with J_k = dF/dx(x_k) (``jacobian="full"``) or J_0 at the starting point for every correction
 (``"simplified"``: one Jacobian and one factorization per solve, linear convergence; HLW Section
 VIII.5).  The Jacobian is the method's structured one where it passes ``jacobian``, else forward-mode
-autodiff of F (the reference that structured Jacobians are tested against).
+autodiff of F (the reference that structured Jacobians are tested against; ``autodiff=True`` uses it
+even where the method passes one, to check or time a method against it).
 
 Stopping rule: the correction is below ``tol * (1 + ||x||_inf)`` (max norm); in the quadratic regime the
 error after that step is of order the square of the correction, so the iterate is at round-off.  The
@@ -29,7 +30,7 @@ import jax.numpy as jnp
 import jax.scipy.linalg
 from jax import lax
 
-__all__ = ["NewtonResult", "NewtonSettings", "newton_solve"]
+__all__ = ["NewtonResult", "NewtonSettings", "linear_solve", "newton_solve"]
 
 JACOBIANS = ("full", "simplified")
 
@@ -47,6 +48,7 @@ class NewtonSettings:
     max_iter: int = 30
     jacobian: str = "full"  # "full" or "simplified"
     fixed_iterations: int | None = None  # exactly this many corrections (fori_loop), e.g. for ensembles
+    autodiff: bool = False  # jacfwd of F even where the method passes a structured Jacobian (the reference)
 
     def __post_init__(self):
         if isinstance(self.tol, bool) or not (isinstance(self.tol, (int, float)) and math.isfinite(self.tol)
@@ -67,19 +69,33 @@ class NewtonResult(NamedTuple):
 
 
 def _factor(A):
-    """A factorization of A for :func:`_solve`: 3x3 systems by Cramer's rule (vmapped over an ensemble,
-    batched LAPACK calls on 3x3 matrices cost more than the rest of an LGVI step), others by LU."""
-    if A.shape == (3, 3):
+    """A factorization of A for :func:`_solve`: 2x2 and 3x3 systems by Cramer's rule (vmapped over an
+    ensemble, batched LAPACK calls on 3x3 matrices cost more than the rest of an LGVI step; a 2x2 LAPACK
+    solve costs 15 times the rest of a Kepler acceleration), others by LU with the row permutation formed
+    once (``lu_solve`` rebuilds it from the pivots at every solve: 6x the cost of the two triangular
+    solves at n = 165, the outer solar system's spectral VI)."""
+    if A.shape in ((2, 2), (3, 3)):
         return A
-    return jax.scipy.linalg.lu_factor(A)
+    lu, _, permutation = lax.linalg.lu(A)
+    return lu, permutation
 
 
 def _solve(factored, b):
     if not isinstance(factored, tuple):
+        if factored.shape == (2, 2):
+            (a, c), (d, e) = factored
+            return jnp.stack([e * b[0] - c * b[1], a * b[1] - d * b[0]]) / (a * e - c * d)
         c0, c1, c2 = factored[:, 0], factored[:, 1], factored[:, 2]
         c12 = jnp.cross(c1, c2)
         return jnp.stack([b @ c12, c0 @ jnp.cross(b, c2), c0 @ jnp.cross(c1, b)]) / (c0 @ c12)
-    return jax.scipy.linalg.lu_solve(factored, b)
+    lu, permutation = factored
+    y = jax.scipy.linalg.solve_triangular(lu, b[permutation], lower=True, unit_diagonal=True)
+    return jax.scipy.linalg.solve_triangular(lu, y, lower=False)
+
+
+def linear_solve(A, b):
+    """A^-1 b for a small dense A, as the Newton corrections solve it (Cramer's rule for 2x2 and 3x3)."""
+    return _solve(_factor(A), b)
 
 
 def newton_solve(F, x0, settings: NewtonSettings = NewtonSettings(), jacobian=None) -> NewtonResult:
@@ -92,7 +108,7 @@ def newton_solve(F, x0, settings: NewtonSettings = NewtonSettings(), jacobian=No
         return jnp.ravel(F(jnp.reshape(x, shape)))
 
     def flat_J(x):
-        if jacobian is None:
+        if jacobian is None or settings.autodiff:
             return jax.jacfwd(flat_F)(x)
         return jnp.reshape(jacobian(jnp.reshape(x, shape)), (x.size, x.size))
 

@@ -23,7 +23,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from integrators import so3
-from integrators.newton import newton_solve
+from integrators.newton import linear_solve, newton_solve
 
 __all__ = ["HamiltonianProblem", "LagrangianProblem", "RigidBodyProblem"]
 
@@ -126,7 +126,7 @@ class LagrangianProblem:
         M = jax.jacfwd(L_v, argnums=1)(q, v)
         C = jax.jacfwd(L_v, argnums=0)(q, v)
         rhs = jax.grad(self.lagrangian, argnums=0)(q, v) - C @ v
-        return jnp.linalg.solve(M, rhs)
+        return linear_solve(M, rhs)
 
 
 @dataclass(frozen=True)
