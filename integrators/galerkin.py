@@ -37,9 +37,25 @@ Bases of the same polynomial space (so the same L_d, up to round-off):
   Sci. Comput. 15, 1994).  Its Jacobian is far better conditioned at high
   degree than the nodal one, whose differentiation matrix grows like s^2.
 
-Newton starts from RK4 (``guess_substeps`` substeps) of the Euler-Lagrange
-ODE to each interpolation node, which is robust at steps as long as a third
-of a Kepler orbit.
+Newton's matrix is assembled from the Hessian of L at the quadrature points
+(which autodiff gives cheaply: L has the problem's small dimension) and the
+constant basis matrices, instead of forward-mode autodiff of the whole
+residual.  With the test and trial matrices of the coefficients,
+
+    T_ij = w_i [h phi_j(tau_i); phi_j'(tau_i)],   U_ik = [phi_k(tau_i); phi_k'(tau_i) / h],
+
+(Q_i, V_i) = sum_k U_ik c_k, and g_i = (L_q, L_v)(Q_i, V_i), the gradient is
+dS/dc_j = sum_i T_ij^T g_i, and its derivative is
+
+    d^2 S / dc_j dc_k = sum_i T_ij^T Hess L(Q_i, V_i) U_ik,
+
+a 2 x 2 block (q, v) sum of d x d blocks per point; Newton's matrix is its
+rows j = 0..s-1 and columns k = 1..s (see :func:`weak_form_jacobian`).
+
+Newton starts from RK4 of the Euler-Lagrange ODE, ``guess_substeps`` equal
+steps over the step with cubic Hermite interpolation of (q, v) to the
+interpolation nodes (:func:`euler_lagrange_rk4`), which is robust at steps as
+long as a third of a Kepler orbit.
 """
 
 from __future__ import annotations
@@ -58,9 +74,11 @@ from integrators.base import Carry, ConvergenceError, ImplicitIntegrator, StepIn
 from integrators.newton import newton_solve
 from integrators.problems import LagrangianProblem
 
-__all__ = ["CONTROLS", "QUADRATURES", "GalerkinVI", "euler_lagrange_rk4", "galerkin_order"]
+__all__ = ["CONTROLS", "QUADRATURES", "GalerkinVI", "euler_lagrange_rk4", "galerkin_order", "point_gradients",
+           "point_hessians", "weak_form_jacobian", "weak_form_residual"]
 
 CONTROLS = ("lobatto", "cheb", "modal")
+_FUSED_SUM_SIZE = 2000  # r m n d^2 up to which weak_form_jacobian sums elementwise (measured crossover)
 QUADRATURES = ("gauss", "lobatto", "cheb")
 
 
@@ -101,29 +119,76 @@ def galerkin_order(degree: int, quadrature: str, points: int) -> int | None:
     return None
 
 
-def euler_lagrange_rk4(problem, q, v, times, substeps: int):
-    """(q(t), v(t)) at each of ``times`` by RK4 of (q, v)' = (v, a(q, v)) with ``substeps`` steps each.
+def euler_lagrange_rk4(problem, q, v, h, tau, substeps: int):
+    """(q, v) at t = tau h for each tau in [0, 1]: RK4 of y = (q, v), y' = (v, a(q, v)), with ``substeps``
+    equal steps over [0, h], and in each step the cubic Hermite interpolant of y from y and y' at both
+    ends, with y' at the end taken as the last stage slope k4 = y'(y_n + dt k3).
 
-    The initial guess of the implicit variational methods: robust at steps as
-    long as a third of a Kepler orbit.
+    The initial guess of the implicit variational methods: robust at steps as long as a third of a
+    Kepler orbit.  RK4 errs by O(dt^4), dt = h / substeps; so does the interpolant, as k4 errs by O(dt^3)
+    and enters multiplied by dt.  One evaluation site per stage keeps the compiled step small.
     """
     def rhs(y):
         return jnp.stack([y[1], problem.acceleration(y[0], y[1])])
 
-    def rk4_to(t_end):
-        dt = t_end / substeps
+    dt = h / substeps
 
-        def substep(_, y):
-            k1 = rhs(y)
-            k2 = rhs(y + dt / 2 * k1)
-            k3 = rhs(y + dt / 2 * k2)
-            k4 = rhs(y + dt * k3)
-            return y + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    def substep(y, _):
+        k1 = rhs(y)
+        k2 = rhs(y + dt / 2 * k1)
+        k3 = rhs(y + dt / 2 * k2)
+        k4 = rhs(y + dt * k3)
+        y_next = y + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        return y_next, jnp.stack([y, dt * k1, y_next, dt * k4])
 
-        return lax.fori_loop(0, substeps, substep, jnp.stack([q, v]))
-
-    samples = jax.vmap(rk4_to)(times)
+    _, ends = lax.scan(substep, jnp.stack([q, v]), None, length=substeps)  # (substeps, 4, 2, d)
+    samples = jnp.einsum("mkc,kcud->mud", jnp.asarray(_hermite_weights(np.asarray(tau, np.float64), substeps)),
+                         ends)
     return samples[:, 0], samples[:, 1]
+
+
+def _hermite_weights(tau, substeps: int) -> np.ndarray:
+    """(len(tau), substeps, 4): the weights of (y_k, dt y'_k, y_k+1, dt y'_k+1) of each step k in the cubic
+    Hermite interpolant at each tau (nonzero only for the step that contains tau)."""
+    x = tau * substeps
+    k = np.minimum(np.floor(x).astype(int), substeps - 1)
+    t = x - k
+    weights = np.zeros((len(tau), substeps, 4))
+    weights[np.arange(len(tau)), k] = np.stack([2 * t**3 - 3 * t**2 + 1, t**3 - 2 * t**2 + t,
+                                                -2 * t**3 + 3 * t**2, t**3 - t**2], axis=1)
+    return weights
+
+
+def point_gradients(lagrangian, Q, V):
+    """g_i = (L_q, L_v)(Q_i, V_i) at each point: shape (r, 2, d)."""
+    return jax.vmap(jax.grad(lambda z: lagrangian(z[0], z[1])))(jnp.stack([Q, V], axis=1))
+
+
+def point_hessians(lagrangian, Q, V):
+    """Hess L(Q_i, V_i) at each point, forward over reverse: shape (r, 2, d, 2, d), axes (i, x, a, y, b) for
+    d^2 L / dx_a dy_b with x, y in (q, v)."""
+    return jax.vmap(jax.jacfwd(jax.grad(lambda z: lagrangian(z[0], z[1]))))(jnp.stack([Q, V], axis=1))
+
+
+def weak_form_residual(test, g):
+    """R_j = sum_i test_ij^T g_i for test functions of shape (2, r, m) (axes x, i, j): shape (m, d)."""
+    return jnp.einsum("xij,ixa->ja", test, g)
+
+
+def weak_form_jacobian(test, H, trial):
+    """dR_j / dc_k = sum_i test_ij^T Hess L_i trial_ik, with ``trial`` (2, r, n) the derivatives of the
+    points (Q_i, V_i) in the unknowns c_k: the (m d, n d) matrix of the flattened R and c.
+
+    Small systems are summed as one elementwise product (one fused loop: XLA's dot costs about 0.7 us a
+    call on CPU, ten times the whole sum for a 3-stage method), large ones as a contraction (dots)."""
+    m, n, d = test.shape[2], trial.shape[2], H.shape[2]
+    if test.shape[1] * m * n * d * d <= _FUSED_SUM_SIZE:
+        per_point = jnp.sum(H[:, :, :, :, None, :] * jnp.transpose(trial, (1, 0, 2))[:, None, None, :, :, None],
+                            axis=3)  # (i, x, a, k, b)
+        J = jnp.sum(jnp.transpose(test, (1, 0, 2))[:, :, :, None, None, None] * per_point[:, :, None], axis=(0, 1))
+    else:
+        J = jnp.einsum("xij,ixayb,yik->jakb", test, H, trial)
+    return J.reshape(m * d, n * d)
 
 
 @dataclass(frozen=True)
@@ -188,31 +253,58 @@ class GalerkinVI(ImplicitIntegrator):
         return _Basis(tau, w, values, slopes, guess_tau, guess_to_coeffs)
 
     def action(self, problem, coeffs, h):
-        """S(c) = h sum_i w_i L(q(tau_i), q'(tau_i) / h) for coefficients c of shape (s+1, dim)."""
+        """S(c) = h sum_i w_i L(q(tau_i), q'(tau_i) / h) for coefficients c of shape (s+1, dim).
+
+        The step uses its gradient and Hessian assembled from the points (module docstring);
+        autodiff of this function is their reference."""
+        Q, V = self._points(coeffs, h)
+        return h * jnp.dot(jnp.asarray(self._basis.weights), jax.vmap(problem.lagrangian)(Q, V))
+
+    def _points(self, coeffs, h):
+        """(Q_i, V_i) = (q(tau_i), q'(tau_i) / h) at the quadrature points."""
         B = self._basis
-        Q = jnp.asarray(B.values) @ coeffs
-        V = jnp.asarray(B.slopes) @ coeffs / h
-        return h * jnp.dot(jnp.asarray(B.weights), jax.vmap(problem.lagrangian)(Q, V))
+        return jnp.asarray(B.values) @ coeffs, jnp.asarray(B.slopes) @ coeffs / h
+
+    def _weak_form(self, h):
+        """The test and trial matrices T, U of the coefficients, shape (2, r, s+1) (module docstring)."""
+        B = self._basis
+        values, slopes, w = jnp.asarray(B.values), jnp.asarray(B.slopes), jnp.asarray(B.weights)
+        return w[None, :, None] * jnp.stack([h * values, slopes]), jnp.stack([values, slopes / h])
+
+    def gradient(self, problem, coeffs, h):
+        """dS/dc_j = sum_i T_ij^T (L_q, L_v)(Q_i, V_i) for j = 0..s, shape (s+1, dim)."""
+        test, _ = self._weak_form(h)
+        return weak_form_residual(test, point_gradients(problem.lagrangian, *self._points(coeffs, h)))
+
+    def newton_system(self, problem, q, p, h):
+        """The step's equations in the unknowns x = (c_1..c_s): the residual
+        x -> (p_k + dS/dc_0, dS/dc_1, ..., dS/dc_{s-1}) and its Jacobian (module docstring)."""
+        test, trial = self._weak_form(h)
+
+        def coeffs(x):
+            return jnp.concatenate([q[None], x])
+
+        def residual(x):
+            return self.gradient(problem, coeffs(x), h)[:-1].at[0].add(p)
+
+        def jacobian(x):
+            H = point_hessians(problem.lagrangian, *self._points(coeffs(x), h))
+            return weak_form_jacobian(test[:, :, :-1], H, trial[:, :, 1:])
+
+        return residual, jacobian
 
     def _initial_guess(self, problem, q, p, h):
-        """Coefficients from RK4 of the Euler-Lagrange ODE to each guess node."""
+        """Coefficients from RK4 of the Euler-Lagrange ODE, sampled at the guess nodes."""
         B = self._basis
-        samples, _ = euler_lagrange_rk4(problem, q, problem.velocity(q, p), h * jnp.asarray(B.guess_tau),
-                                        self.guess_substeps)
+        samples, _ = euler_lagrange_rk4(problem, q, problem.velocity(q, p), h, B.guess_tau, self.guess_substeps)
         return jnp.asarray(B.guess_to_coeffs) @ samples
 
     def solve_step(self, problem, q, p, h):
         """Solve the discrete Euler-Lagrange equations of one step: (coeffs, p_next, NewtonResult)."""
-        dS = jax.grad(self.action, argnums=1)
-
-        def residual(interior_and_end):
-            g = dS(problem, jnp.concatenate([q[None], interior_and_end]), h)
-            return jnp.concatenate([(g[0] + p)[None], g[1:-1]])
-
-        guess = self._initial_guess(problem, q, p, h)[1:]
-        sol = newton_solve(residual, guess, self.newton)
+        residual, jacobian = self.newton_system(problem, q, p, h)
+        sol = newton_solve(residual, self._initial_guess(problem, q, p, h)[1:], self.newton, jacobian)
         coeffs = jnp.concatenate([q[None], sol.x])
-        return coeffs, dS(problem, coeffs, h)[-1], sol
+        return coeffs, self.gradient(problem, coeffs, h)[-1], sol
 
     def step(self, problem, carry, h):
         q, p = carry.state

@@ -98,7 +98,8 @@ import numpy as np
 
 from integrators import nodes, so3
 from integrators.base import Carry, ImplicitIntegrator, StepInfo
-from integrators.galerkin import euler_lagrange_rk4, galerkin_order
+from integrators.galerkin import (euler_lagrange_rk4, galerkin_order, point_gradients, point_hessians,
+                                  weak_form_jacobian, weak_form_residual)
 from integrators.lie_group import CayleyMap, ExpMap, chart_lagrangian
 from integrators.newton import newton_solve
 from integrators.problems import LagrangianProblem, RigidBodyProblem
@@ -187,21 +188,42 @@ class HPCollocation(ImplicitIntegrator):
         return _velocity_rule(self.node_family, self.stages, self.rule_family, self.m)
 
     def _node_velocity_guess(self, problem, q, v, h):
-        """RK4 of the Euler-Lagrange (or chart) equations to each node: the Newton start."""
-        return euler_lagrange_rk4(problem, q, v, h * jnp.asarray(self.rule.c), GUESS_SUBSTEPS)[1]
+        """RK4 of the Euler-Lagrange (or chart) equations, sampled at the nodes: the Newton start."""
+        return euler_lagrange_rk4(problem, q, v, h, self.rule.c, GUESS_SUBSTEPS)[1]
+
+    def newton_system(self, problem, q, p, h):
+        """Eq. (2) with (1) substituted, divided by h, as a function of the node velocities V, and its
+        Jacobian.  With F^j, P^j at (Q^j, W^j) = (q_k + h sum_i A_ji V^i, sum_i B_ji V^i) the residual is
+
+            R_i = sum_j w_j (h (A_ji - b_i) F^j + B_ji P^j) - b_i p_k,
+
+        so, with the test functions T_ji = w_j [h (A_ji - b_i); B_ji] and the point derivatives
+        U_jk = d(Q^j, W^j)/dV^k = [h A_jk; B_jk],
+
+            dR_i / dV^k = sum_j T_ji^T Hess L(Q^j, W^j) U_jk
+
+        (integrators/galerkin.py, :func:`~integrators.galerkin.weak_form_jacobian`)."""
+        rule = self.rule
+        A, B, w, b = (jnp.asarray(x) for x in (rule.A, rule.B, rule.w, rule.b))
+        test = w[None, :, None] * jnp.stack([h * (A - b[None, :]), B])
+        trial = jnp.stack([h * A, B])
+
+        def residual(V):
+            dS_dq0, dS_dV = _stage_terms(problem.lagrangian, rule, q, V, h)
+            return dS_dV / h - b[:, None] * (p + dS_dq0)
+
+        def jacobian(V):
+            return weak_form_jacobian(test, point_hessians(problem.lagrangian, q + h * A @ V, B @ V), trial)
+
+        return residual, jacobian
 
     def step(self, problem, carry, h):
         q, p = carry.state
-        b = jnp.asarray(self.rule.b)
-
-        def residual(V):  # eq. (2) with (1) substituted, divided by h
-            dS_dq0, dS_dV = _stage_terms(problem.lagrangian, self.rule, q, V, h)
-            return dS_dV / h - b[:, None] * (p + dS_dq0)
-
+        residual, jacobian = self.newton_system(problem, q, p, h)
         guess = self._node_velocity_guess(problem, q, problem.velocity(q, p), h)
-        sol = newton_solve(residual, guess, self.newton)
+        sol = newton_solve(residual, guess, self.newton, jacobian)
         dS_dq0, _ = _stage_terms(problem.lagrangian, self.rule, q, sol.x, h)
-        state = (q + h * b @ sol.x, p + dS_dq0)  # eqs. (3), (1)
+        state = (q + h * jnp.asarray(self.rule.b) @ sol.x, p + dS_dq0)  # eqs. (3), (1)
         return Carry(state), StepInfo(sol.iterations, sol.residual, sol.converged)
 
 
@@ -240,24 +262,40 @@ class HPPositive(ImplicitIntegrator):
         E = nodes.interpolation_matrix(c, d)
         return c, w, E, E @ nodes.differentiation_matrix(c)
 
+    def _weak_form(self, h):
+        """Test and trial matrices of the control points (integrators/galerkin.py): E_j = sum_i T_ij^T
+        (F^i, P^i) with T_ij = w_i [h l_j(d_i); l_j'(d_i)], and (Q^i, V^i) = sum_j U_ij q^j with
+        U_ij = [l_j(d_i); l_j'(d_i) / h]."""
+        _, w, E, D = (jnp.asarray(x) for x in self._matrices)
+        return w[None, :, None] * jnp.stack([h * E, D]), jnp.stack([E, D / h])
+
     def _variations(self, problem, controls, h):
         """E_j = h sum_i w_i (F^i l_j(d_i) + P^i l_j'(d_i) / h) for j = 0..s."""
-        _, w, E, D = (jnp.asarray(x) for x in self._matrices)
-        Q, V = E @ controls, D @ controls / h  # the HP constraint V^i = q'(d_i)
-        F = jax.vmap(jax.grad(problem.lagrangian, argnums=0))(Q, V)
-        P = jax.vmap(jax.grad(problem.lagrangian, argnums=1))(Q, V)
-        return h * (E.T @ (w[:, None] * F)) + D.T @ (w[:, None] * P)
+        test, trial = self._weak_form(h)
+        Q, V = trial[0] @ controls, trial[1] @ controls  # the HP constraint V^i = q'(d_i)
+        return weak_form_residual(test, point_gradients(problem.lagrangian, Q, V))
+
+    def newton_system(self, problem, q, p, h):
+        """Eq. (A-7) in the control points q^1..q^s: the residual (p_k + E_0, E_1, ..., E_{s-1}) and its
+        Jacobian dE_j / dq^k = sum_i T_ij^T Hess L(Q^i, V^i) U_ik, rows j < s and columns k > 0."""
+        test, trial = self._weak_form(h)
+
+        def residual(rest):
+            return self._variations(problem, jnp.concatenate([q[None], rest]), h)[:-1].at[0].add(p)
+
+        def jacobian(rest):
+            controls = jnp.concatenate([q[None], rest])
+            H = point_hessians(problem.lagrangian, trial[0] @ controls, trial[1] @ controls)
+            return weak_form_jacobian(test[:, :, :-1], H, trial[:, :, 1:])
+
+        return residual, jacobian
 
     def step(self, problem, carry, h):
         q, p = carry.state
-
-        def residual(rest):  # p_k = -E_0, E_j = 0 for the interior control points
-            E = self._variations(problem, jnp.concatenate([q[None], rest]), h)
-            return jnp.concatenate([(E[0] + p)[None], E[1:-1]])
-
+        residual, jacobian = self.newton_system(problem, q, p, h)
         c = self._matrices[0]
-        guess, _ = euler_lagrange_rk4(problem, q, problem.velocity(q, p), h * jnp.asarray(c), GUESS_SUBSTEPS)
-        sol = newton_solve(residual, guess[1:], self.newton)
+        guess, _ = euler_lagrange_rk4(problem, q, problem.velocity(q, p), h, c, GUESS_SUBSTEPS)
+        sol = newton_solve(residual, guess[1:], self.newton, jacobian)
         E = self._variations(problem, jnp.concatenate([q[None], sol.x]), h)
         return Carry((sol.x[-1], E[-1])), StepInfo(sol.iterations, sol.residual, sol.converged)
 
