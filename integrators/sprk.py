@@ -55,11 +55,19 @@ class SPRK(ImplicitIntegrator):
     def order(self) -> int:
         return self.tableau.order
 
-    def step(self, problem, carry, h):
-        q, p = carry.state
+    def newton_system(self, problem, q, p, h):
+        """The stage equations in the slopes Y = (K, L), shape (2, s, d), and their Jacobian.
+
+        With Z_i = (Q_i, P_i) = (q, p) + h sum_j (a_ij K_j, abar_ij L_j) and the vector field
+        f = (dH/dp, -dH/dq), the residual is r_i = Y_i - f(Z_i), so
+
+            dr_(u,i) / dY_(w,j) = delta_uw delta_ij I - h abar^w_ij df_uw(Z_i),
+
+        abar^q = A, abar^p = A_bar, df = [[H_pq, H_pp], [-H_qq, -H_qp]] at the stage: I - h (A (x) df)
+        in partitioned form, from one Hessian of H per stage instead of autodiff of the whole residual.
+        """
         A, A_bar = jnp.asarray(self.tableau.A), jnp.asarray(self.tableau.A_bar)
-        b, b_bar = jnp.asarray(self.tableau.B), jnp.asarray(self.tableau.B_bar)
-        s = b.shape[0]
+        coupling = jnp.stack([A, A_bar])  # (w, i, j)
 
         def stages(slopes):
             K, L = slopes
@@ -71,9 +79,23 @@ class SPRK(ImplicitIntegrator):
             dp = -jax.vmap(problem.dH_dq)(Q, P)
             return jnp.stack([slopes[0] - dq, slopes[1] - dp])
 
+        def jacobian(slopes):
+            Q, P = stages(slopes)
+            hess = jax.vmap(jax.hessian(lambda z: problem.hamiltonian(z[0], z[1])))(jnp.stack([Q, P], axis=1))
+            df = jnp.stack([hess[:, 1], -hess[:, 0]], axis=1)  # (i, u, a, w, b)
+            n = slopes.size
+            return jnp.eye(n) - h * jnp.einsum("iuawb,wij->uiawjb", df, coupling).reshape(n, n)
+
+        return residual, jacobian
+
+    def step(self, problem, carry, h):
+        q, p = carry.state
+        b, b_bar = jnp.asarray(self.tableau.B), jnp.asarray(self.tableau.B_bar)
+        s = b.shape[0]
+        residual, jacobian = self.newton_system(problem, q, p, h)
         f_q, f_p = problem.vector_field(q, p)
         guess = jnp.stack([jnp.broadcast_to(f_q, (s, q.shape[0])), jnp.broadcast_to(f_p, (s, q.shape[0]))])
-        sol = newton_solve(residual, guess, self.newton)
+        sol = newton_solve(residual, guess, self.newton, jacobian)
         K, L = sol.x
         state = (q + h * b @ K, p + h * b_bar @ L)
         return Carry(state), StepInfo(sol.iterations, sol.residual, sol.converged)
