@@ -88,7 +88,7 @@ group Runge-Kutta method of order 2s.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from functools import cached_property
 from typing import ClassVar, NamedTuple
 
@@ -101,7 +101,7 @@ from integrators.base import Carry, ImplicitIntegrator, StepInfo
 from integrators.galerkin import (euler_lagrange_rk4, galerkin_order, point_gradients, point_hessians,
                                   weak_form_jacobian, weak_form_residual)
 from integrators.lie_group import CayleyMap, ExpMap, chart_lagrangian
-from integrators.newton import newton_solve
+from integrators.newton import NewtonSettings, newton_solve
 from integrators.problems import LagrangianProblem, RigidBodyProblem
 
 __all__ = ["NODES", "HPCollocation", "HPLieCollocation", "HPPositive"]
@@ -156,7 +156,10 @@ def _stage_terms(lagrangian, rule: _Rule, q0, V, h):
 
 @dataclass(frozen=True)
 class HPCollocation(ImplicitIntegrator):
-    """Reverse-order HP spectral collocation: velocity through s nodes, an m-point rule (module docstring)."""
+    """Reverse-order HP spectral collocation: velocity through s nodes, an m-point rule (module docstring).
+
+    Full Newton by default: on its systems of 2 to 40 unknowns (Kepler, s = 2..20) "reuse" measured
+    1.0-1.5x the step time, and "simplified" ends at tol, not at round-off (integrators/newton.py)."""
 
     stages: int
     node_family: str = "gauss"
@@ -235,6 +238,9 @@ class HPPositive(ImplicitIntegrator):
     node_family: str = "cheb"
     quadrature: str = "gauss"
     quad_points: int | None = None  # default: s + 1
+    # Newton's iterates with one or two fewer factorizations per step (integrators/newton.py), measured
+    # 0.77x the step time of full Newton for hp-positive-cheb-20 on Kepler
+    newton: NewtonSettings = field(default=NewtonSettings(jacobian="reuse"), kw_only=True)
 
     symplectic: ClassVar[bool] = True
     problem_types: ClassVar[tuple] = (LagrangianProblem,)

@@ -4,11 +4,15 @@ Solves F(x) = 0 for x of any shape (flattened internally) by
 
     x_{k+1} = x_k - J_k^{-1} F(x_k),
 
-with J_k = dF/dx(x_k) (``jacobian="full"``) or J_0 at the starting point for every correction
+with J_k = dF/dx(x_k) (``jacobian="full"``), J_0 at the starting point for every correction
 (``"simplified"``: one Jacobian and one factorization per solve, linear convergence; HLW Section
-VIII.5).  The Jacobian is the method's structured one where it passes ``jacobian``, else forward-mode
-autodiff of F (the reference that structured Jacobians are tested against; ``autodiff=True`` uses it
-even where the method passes one, to check or time a method against it).
+VIII.5), or J_k until a correction falls below ``REUSE_BELOW`` and that J_k from there on (``"reuse"``:
+Newton's iterates and round-off accuracy for one or two fewer factorizations per solve; under
+``jax.vmap`` the refresh becomes a select that computes both branches, so ensembles gain nothing, and
+for systems of a few unknowns the branch costs more than the factorization it saves).  The Jacobian is
+the method's structured one where it passes ``jacobian``, else forward-mode autodiff of F (the
+reference that structured Jacobians are tested against; ``autodiff=True`` uses it even where the
+method passes one, to check or time a method against it).
 
 Stopping rule: the correction is below ``tol * (1 + ||x||_inf)`` (max norm); in the quadratic regime the
 error after that step is of order the square of the correction, so the iterate is at round-off.  The
@@ -32,7 +36,11 @@ from jax import lax
 
 __all__ = ["NewtonResult", "NewtonSettings", "linear_solve", "newton_solve"]
 
-JACOBIANS = ("full", "simplified")
+JACOBIANS = ("full", "simplified", "reuse")
+# "reuse" keeps the Jacobian of the first iterate whose correction is below REUSE_BELOW (1 + ||x||): that
+# iterate is within ~1e-4 of the root, so the kept matrix contracts every later correction by ~1e-4 and
+# the error after the stopping correction (<= tol) is ~1e-4 tol, below round-off at the default tol
+REUSE_BELOW = 1e-4
 
 
 def _positive_int(value, name: str) -> None:
@@ -46,7 +54,7 @@ class NewtonSettings:
 
     tol: float = 1e-12
     max_iter: int = 30
-    jacobian: str = "full"  # "full" or "simplified"
+    jacobian: str = "full"  # "full", "simplified" or "reuse" (module docstring)
     fixed_iterations: int | None = None  # exactly this many corrections (fori_loop), e.g. for ensembles
     autodiff: bool = False  # jacfwd of F even where the method passes a structured Jacobian (the reference)
 
@@ -112,33 +120,40 @@ def newton_solve(F, x0, settings: NewtonSettings = NewtonSettings(), jacobian=No
             return jax.jacfwd(flat_F)(x)
         return jnp.reshape(jacobian(jnp.reshape(x, shape)), (x.size, x.size))
 
-    simplified = settings.jacobian == "simplified"
-    fixed = _factor(flat_J(x0)) if simplified else None
+    mode = settings.jacobian
+    fixed = _factor(flat_J(x0)) if mode == "simplified" else None
 
-    def correct(x):
-        """One correction: the new iterate, whether it met the stopping rule, and whether it is finite."""
-        dx = _solve(fixed if simplified else _factor(flat_J(x)), flat_F(x))
+    def correct(x, kept):
+        """One correction from x: the new iterate, what "reuse" keeps (the factorization, and whether a
+        correction fell below REUSE_BELOW), whether it met the stopping rule, and whether it is finite."""
+        if mode == "full":
+            factored = _factor(flat_J(x))
+        elif mode == "simplified":
+            factored = fixed
+        else:
+            factored = lax.cond(kept[1], lambda: kept[0], lambda: _factor(flat_J(x)))
+        dx = _solve(factored, flat_F(x))
         x_new = x - dx
-        size = jnp.max(jnp.abs(dx))
-        return x_new, size <= tol * (1.0 + jnp.max(jnp.abs(x_new))), jnp.isfinite(size)
+        size, scale = jnp.max(jnp.abs(dx)), 1.0 + jnp.max(jnp.abs(x_new))
+        kept = (factored, kept[1] | (size <= REUSE_BELOW * scale)) if mode == "reuse" else None
+        return x_new, kept, size <= tol * scale, jnp.isfinite(size)
 
+    n = x0.size
+    unset = jax.tree_util.tree_map(jnp.zeros_like, jax.eval_shape(_factor, jnp.zeros((n, n), x0.dtype)))
+    kept0 = (unset, jnp.bool_(False)) if mode == "reuse" else None
+    start = (x0, kept0, jnp.bool_(False), jnp.bool_(True))
     if settings.fixed_iterations is not None:
-        def body(_, carry):
-            x, _, _ = carry
-            return correct(x)
-
-        x, done, finite = lax.fori_loop(0, settings.fixed_iterations, body, (x0, jnp.bool_(False), jnp.bool_(True)))
+        x, _, done, finite = lax.fori_loop(0, settings.fixed_iterations, lambda _, c: correct(*c[:2]), start)
         it = jnp.int32(settings.fixed_iterations)
     else:
         def cond(carry):
-            _, it, done, finite = carry
+            it, (_, _, done, finite) = carry
             return (it < settings.max_iter) & ~done & finite
 
         def body(carry):
-            x, it, _, _ = carry
-            x, done, finite = correct(x)
-            return x, it + 1, done, finite
+            it, (x, kept, _, _) = carry
+            return it + 1, correct(x, kept)
 
-        x, it, done, finite = lax.while_loop(cond, body, (x0, jnp.int32(0), jnp.bool_(False), jnp.bool_(True)))
+        it, (x, _, done, finite) = lax.while_loop(cond, body, (jnp.int32(0), start))
     residual = jnp.max(jnp.abs(flat_F(x))) if x.size else jnp.float64(0.0)
     return NewtonResult(jnp.reshape(x, shape), it, residual, done & finite & jnp.isfinite(residual))

@@ -44,7 +44,10 @@ __all__ = ["SPRK", "VerletComposition"]
 
 @dataclass(frozen=True)
 class SPRK(ImplicitIntegrator):
-    """Partitioned Runge-Kutta method of a tableau pair; implicit (Newton) in general."""
+    """Partitioned Runge-Kutta method of a tableau pair; implicit (Newton) in general.
+
+    Full Newton by default: on Kepler (s = 2..6) "reuse" measured 1.0-1.6x its step time, and
+    "simplified", 0.7x from s = 4, ends at tol, not at round-off (integrators/newton.py)."""
 
     tableau: tableaus.PartitionedTableau
 
