@@ -98,8 +98,14 @@ import numpy as np
 
 from integrators import nodes, so3
 from integrators.base import Carry, ImplicitIntegrator, StepInfo
-from integrators.galerkin import (euler_lagrange_rk4, galerkin_order, point_gradients, point_hessians,
-                                  weak_form_jacobian, weak_form_residual)
+from integrators.galerkin import (
+    euler_lagrange_rk4,
+    galerkin_order,
+    point_gradients,
+    point_hessians,
+    weak_form_jacobian,
+    weak_form_residual,
+)
 from integrators.lie_group import CayleyMap, ExpMap, chart_lagrangian
 from integrators.newton import NewtonSettings, newton_solve
 from integrators.problems import LagrangianProblem, RigidBodyProblem

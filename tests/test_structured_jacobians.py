@@ -89,9 +89,9 @@ def _states(name, rng):
     return q, rng.normal(0, 0.3, (SAMPLES, 9))
 
 
-def _max_relative_error(newton_system, unknowns, q, p, h):
+def _max_relative_error(method, problem, unknowns, q, p, h):
     def errors(q, p, x):
-        residual, jacobian = newton_system(q, p, h)
+        residual, jacobian = method.newton_system(problem, q, p, h)
         reference = jax.jacfwd(lambda y: jnp.ravel(residual(y)))(x).reshape(x.size, x.size)
         return jnp.max(jnp.abs(jacobian(x) - reference)) / jnp.max(jnp.abs(reference))
 
@@ -121,8 +121,7 @@ def test_galerkin_jacobian_is_the_autodiff_one(method, problem):
     # coefficients of curves through q + O(0.1) at the nodes (nodal and modal bases alike)
     samples = q[:, None, :] + 0.1 * rng.normal(0, 1, (SAMPLES, vi.degree + 1, q.shape[1]))
     unknowns = np.einsum("jk,nkd->njd", vi._basis.guess_to_coeffs, samples)[:, 1:]
-    system = lambda q, p, h: vi.newton_system(lagrangian, q, p, h)  # noqa: E731
-    assert _max_relative_error(system, unknowns, q, p, STEP[problem]) <= RELATIVE
+    assert _max_relative_error(vi, lagrangian, unknowns, q, p, STEP[problem]) <= RELATIVE
 
 
 @pytest.mark.parametrize(("method", "problem"), _cases(["spectral-legendre-12", "galerkin-lobatto-3-lobatto-5"]))
@@ -145,8 +144,7 @@ def test_hp_reverse_order_jacobian_is_the_autodiff_one(method, problem):
     hp, (lagrangian, _), rng = REVERSE[method], PROBLEMS[problem](), np.random.default_rng(3)
     q, p = _states(problem, rng)
     velocities = p[:, None, :] + 0.3 * rng.normal(0, 1, (SAMPLES, hp.stages, q.shape[1]))
-    system = lambda q, p, h: hp.newton_system(lagrangian, q, p, h)  # noqa: E731
-    assert _max_relative_error(system, velocities, q, p, STEP[problem]) <= RELATIVE
+    assert _max_relative_error(hp, lagrangian, velocities, q, p, STEP[problem]) <= RELATIVE
 
 
 @pytest.mark.parametrize(("method", "problem"), _cases(POSITIVE))
@@ -154,8 +152,7 @@ def test_hp_positive_order_jacobian_is_the_autodiff_one(method, problem):
     hp, (lagrangian, _), rng = POSITIVE[method], PROBLEMS[problem](), np.random.default_rng(4)
     q, p = _states(problem, rng)
     controls = q[:, None, :] + 0.1 * rng.normal(0, 1, (SAMPLES, hp.stages, q.shape[1]))
-    system = lambda q, p, h: hp.newton_system(lagrangian, q, p, h)  # noqa: E731
-    assert _max_relative_error(system, controls, q, p, STEP[problem]) <= RELATIVE
+    assert _max_relative_error(hp, lagrangian, controls, q, p, STEP[problem]) <= RELATIVE
 
 
 @pytest.mark.parametrize(("method", "problem"), _cases(SPRKS))
@@ -163,5 +160,4 @@ def test_sprk_jacobian_is_the_autodiff_one(method, problem):
     sprk, (_, hamiltonian), rng = integrators.get(method), PROBLEMS[problem](), np.random.default_rng(5)
     q, p = _states(problem, rng)
     slopes = rng.normal(0, 1, (SAMPLES, 2, sprk.tableau.A.shape[0], q.shape[1]))
-    system = lambda q, p, h: sprk.newton_system(hamiltonian, q, p, h)  # noqa: E731
-    assert _max_relative_error(system, slopes, q, p, STEP[problem]) <= RELATIVE
+    assert _max_relative_error(sprk, hamiltonian, slopes, q, p, STEP[problem]) <= RELATIVE
