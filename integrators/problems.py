@@ -121,12 +121,11 @@ class LagrangianProblem:
 
     def acceleration(self, q, v):
         """v' from the Euler-Lagrange equation solved for the acceleration:
-        (d^2L/dv^2) v' = dL/dq - (d^2L/dv dq) v."""
+        (d^2L/dv^2) v' = dL/dq - (d^2L/dv dq) v, with (d^2L/dv dq) v one directional derivative."""
         L_v = jax.grad(self.lagrangian, argnums=1)
         M = jax.jacfwd(L_v, argnums=1)(q, v)
-        C = jax.jacfwd(L_v, argnums=0)(q, v)
-        rhs = jax.grad(self.lagrangian, argnums=0)(q, v) - C @ v
-        return linear_solve(M, rhs)
+        _, Cv = jax.jvp(lambda x: L_v(x, v), (q,), (v,))
+        return linear_solve(M, jax.grad(self.lagrangian, argnums=0)(q, v) - Cv)
 
 
 @dataclass(frozen=True)
