@@ -153,15 +153,17 @@ def _step_costs(method, problem, h, calls=200):
 
 
 # n and h chosen on a sweep (n = 12..28, 3 to 8 steps per orbit): the cheapest setting with a final
-# error below 1e-7 after 1000 orbits; heyoka's tolerance likewise the loosest that reaches 1e-7.
-SPECTRAL_KEPLER = ("spectral-legendre-28", 2 * np.pi / 3, 3000)
+# error below 1e-7 after 1000 orbits, with a 16-step initial guess (0.94x the step time of the default 8
+# here; the default stays 8, as 16 costs the spectral Lie VIs 1.3x); heyoka's tolerance likewise the
+# loosest that reaches 1e-7.
+SPECTRAL_KEPLER = ("spectral-legendre-28", 2 * np.pi / 3, 3000, {"guess_substeps": 16})
 HEYOKA_TOL = 1e-13
 
 
 @pytest.mark.slow
 def test_spectral_vi_against_heyoka_over_1000_orbits(benchmark):
-    name, h, steps = SPECTRAL_KEPLER
-    method = integrators.get(name)
+    name, h, steps, options = SPECTRAL_KEPLER
+    method = integrators.get(name, **options)
     heyoka = _heyoka_kepler(HEYOKA_TOL)
     first = integrate(method, LAGRANGIAN, STATE0, h, steps)
     heyoka_positions = []
@@ -175,7 +177,7 @@ def test_spectral_vi_against_heyoka_over_1000_orbits(benchmark):
     exact, _ = kepler.kepler_orbit(np.array([h * steps]), E)
     heyoka_error = float(np.linalg.norm(heyoka_positions[-1] - exact[0]))
     benchmark.extra_info.update({
-        "integrator": name, "h": h, "steps": steps, "newton": method.newton.jacobian,
+        "integrator": name, "h": h, "steps": steps, "newton": method.newton.jacobian, **options,
         "wall_time_s": wall, "per_step_us": wall / steps * 1e6, "compile_time_s": first.compile_time_s,
         "final_position_error": _position_error(traj, h), "newton_iterations_mean": float(traj.iterations.mean()),
         "heyoka_tol": HEYOKA_TOL, "heyoka_wall_time_s": heyoka_wall, "heyoka_final_position_error": heyoka_error,
