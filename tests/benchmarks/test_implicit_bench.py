@@ -127,6 +127,7 @@ def _step_costs(method, problem, h, calls=200):
     x0 = method._initial_guess(problem, q0, p0, h)[1:]
     residual, jacobian = method.newton_system(problem, q0, p0, h)
     J = jacobian(x0)
+    factored = _factor(J)
     pieces = {
         "guess": lambda e: method._initial_guess(problem, q0 + e, p0, h),
         "hessians": lambda e: point_hessians(problem.lagrangian, *method._points(
@@ -134,7 +135,7 @@ def _step_costs(method, problem, h, calls=200):
         "jacobian": lambda e: jacobian(x0 + e),
         "factorization": lambda e: _factor(J + e)[0],
         "residual": lambda e: residual(x0 + e),
-        "solve": lambda e: _solve(_factor(J), jnp.ravel(x0) + e),
+        "solve": lambda e: _solve(factored, jnp.ravel(x0) + e),
     }
     costs = {}
     for name, piece in pieces.items():
