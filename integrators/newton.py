@@ -7,9 +7,8 @@ Solves F(x) = 0 for x of any shape (flattened internally) by
 with J_k = dF/dx(x_k) (``jacobian="full"``), J_0 at the starting point for every correction
 (``"simplified"``: one Jacobian and one factorization per solve, linear convergence; HLW Section
 VIII.5), or J_k until a correction falls below ``REUSE_BELOW`` and that J_k from there on (``"reuse"``:
-Newton's iterates and round-off accuracy for one or two fewer factorizations per solve; under
-``jax.vmap`` the refresh becomes a select that computes both branches, so ensembles gain nothing, and
-for systems of a few unknowns the branch costs more than the factorization it saves).  The Jacobian is
+Newton's iterates and round-off accuracy for one or two fewer factorizations per solve; for systems of
+a few unknowns the second loop costs more than the factorizations it saves).  The Jacobian is
 the method's structured one where it passes ``jacobian``, else forward-mode autodiff of F (the
 reference that structured Jacobians are tested against; ``autodiff=True`` uses it even where the
 method passes one, to check or time a method against it).
@@ -39,7 +38,8 @@ __all__ = ["NewtonResult", "NewtonSettings", "linear_solve", "newton_solve"]
 JACOBIANS = ("full", "simplified", "reuse")
 # "reuse" keeps the Jacobian of the first iterate whose correction is below REUSE_BELOW (1 + ||x||): that
 # iterate is within ~1e-4 of the root, so the kept matrix contracts every later correction by ~1e-4 and
-# the error after the stopping correction (<= tol) is ~1e-4 tol, below round-off at the default tol
+# the error after the stopping correction (<= tol) is ~1e-4 tol, below round-off at the default tol.
+# The two phases run as two loops: a conditional refresh inside one loop cost ~9 us an iteration (n = 54).
 REUSE_BELOW = 1e-4
 
 
@@ -67,6 +67,9 @@ class NewtonSettings:
             raise ValueError(f"`jacobian` must be one of {', '.join(JACOBIANS)}, got {self.jacobian!r}.")
         if self.fixed_iterations is not None:
             _positive_int(self.fixed_iterations, "fixed_iterations")
+            if self.jacobian == "reuse":
+                raise ValueError("`fixed_iterations` takes jacobian='full' or 'simplified': under jax.vmap, "
+                                 "where a fixed count is for, 'reuse' cannot skip a factorization.")
 
 
 class NewtonResult(NamedTuple):
@@ -121,39 +124,48 @@ def newton_solve(F, x0, settings: NewtonSettings = NewtonSettings(), jacobian=No
         return jnp.reshape(jacobian(jnp.reshape(x, shape)), (x.size, x.size))
 
     mode = settings.jacobian
-    fixed = _factor(flat_J(x0)) if mode == "simplified" else None
 
-    def correct(x, kept):
-        """One correction from x: the new iterate, what "reuse" keeps (the factorization, and whether a
-        correction fell below REUSE_BELOW), whether it met the stopping rule, and whether it is finite."""
-        if mode == "full":
-            factored = _factor(flat_J(x))
-        elif mode == "simplified":
-            factored = fixed
-        else:
-            factored = lax.cond(kept[1], lambda: kept[0], lambda: _factor(flat_J(x)))
+    def correct(x, factored):
+        """One correction with ``factored``: the new iterate, whether it met the stopping rule, whether it
+        is finite, and whether it fell below REUSE_BELOW."""
         dx = _solve(factored, flat_F(x))
         x_new = x - dx
         size, scale = jnp.max(jnp.abs(dx)), 1.0 + jnp.max(jnp.abs(x_new))
-        kept = (factored, kept[1] | (size <= REUSE_BELOW * scale)) if mode == "reuse" else None
-        return x_new, kept, size <= tol * scale, jnp.isfinite(size)
+        return x_new, size <= tol * scale, jnp.isfinite(size), size <= REUSE_BELOW * scale
 
-    n = x0.size
-    unset = jax.tree_util.tree_map(jnp.zeros_like, jax.eval_shape(_factor, jnp.zeros((n, n), x0.dtype)))
-    kept0 = (unset, jnp.bool_(False)) if mode == "reuse" else None
-    start = (x0, kept0, jnp.bool_(False), jnp.bool_(True))
-    if settings.fixed_iterations is not None:
-        x, _, done, finite = lax.fori_loop(0, settings.fixed_iterations, lambda _, c: correct(*c[:2]), start)
+    fixed = _factor(flat_J(x0)) if mode == "simplified" else None
+    if settings.fixed_iterations is not None:  # "full" or "simplified" (NewtonSettings checks)
+        def fixed_body(_, carry):
+            x = carry[0]
+            return correct(x, fixed if mode == "simplified" else _factor(flat_J(x)))[:3]
+
+        x, done, finite = lax.fori_loop(0, settings.fixed_iterations, fixed_body, (x0, jnp.bool_(False), jnp.bool_(True)))
         it = jnp.int32(settings.fixed_iterations)
     else:
-        def cond(carry):
-            it, (_, _, done, finite) = carry
-            return (it < settings.max_iter) & ~done & finite
+        it, x, done, finite = jnp.int32(0), x0, jnp.bool_(False), jnp.bool_(True)
+        if mode != "simplified":  # Newton: a factorization at every iterate ("reuse": until one is small)
+            def newton_cond(carry):
+                it, _, _, done, finite, small = carry
+                return (it < settings.max_iter) & ~done & finite & ~small
 
-        def body(carry):
-            it, (x, kept, _, _) = carry
-            return it + 1, correct(x, kept)
+            def newton_body(carry):
+                it, x = carry[:2]
+                factored = _factor(flat_J(x))
+                x, done, finite, small = correct(x, factored)
+                return it + 1, x, factored if mode == "reuse" else None, done, finite, small & (mode == "reuse")
 
-        it, (x, _, done, finite) = lax.while_loop(cond, body, (jnp.int32(0), start))
+            unset = jax.tree_util.tree_map(jnp.zeros_like, jax.eval_shape(_factor, jnp.zeros((x0.size,) * 2, x0.dtype)))
+            it, x, fixed, done, finite, _ = lax.while_loop(
+                newton_cond, newton_body, (it, x, unset if mode == "reuse" else None, done, finite, jnp.bool_(False)))
+        if mode != "full":  # corrections with one factorization: x0's ("simplified") or the last one ("reuse")
+            def chord_cond(carry):
+                it, _, done, finite = carry
+                return (it < settings.max_iter) & ~done & finite
+
+            def chord_body(carry):
+                it, x = carry[:2]
+                return it + 1, *correct(x, fixed)[:3]
+
+            it, x, done, finite = lax.while_loop(chord_cond, chord_body, (it, x, done, finite))
     residual = jnp.max(jnp.abs(flat_F(x))) if x.size else jnp.float64(0.0)
     return NewtonResult(jnp.reshape(x, shape), it, residual, done & finite & jnp.isfinite(residual))

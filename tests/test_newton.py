@@ -47,3 +47,9 @@ def test_reuse_takes_newtons_iterates_with_fewer_factorizations():
     # both end within round-off of the root: the last correction (<= tol = 1e-12) is contracted by the
     # kept Jacobian's error, ~1e-4, so what remains is ~1e-16, below an ulp of 1 + |x|
     np.testing.assert_allclose(np.asarray(reuse.x), np.asarray(full.x), rtol=0, atol=1e-15)
+
+
+def test_a_fixed_iteration_count_refuses_reuse():
+    # a fixed count is for jax.vmap, under which reuse's second loop cannot skip factorizations
+    with pytest.raises(ValueError, match="`fixed_iterations` takes jacobian='full' or 'simplified'"):
+        NewtonSettings(jacobian="reuse", fixed_iterations=3)
