@@ -164,8 +164,9 @@ def _stage_terms(lagrangian, rule: _Rule, q0, V, h):
 class HPCollocation(ImplicitIntegrator):
     """Reverse-order HP spectral collocation: velocity through s nodes, an m-point rule (module docstring).
 
-    Full Newton by default: on its systems of 2 to 40 unknowns (Kepler, s = 2..20) "reuse" measured
-    1.0-1.5x the step time, and "simplified" ends at tol, not at round-off (integrators/newton.py)."""
+    Full Newton by default: with its accurate initial guess (two corrections a step at h = 0.1..1 on
+    Kepler) "reuse" measured 1.0-1.35x the step time, and "simplified" ends at tol, not at round-off
+    (integrators/newton.py)."""
 
     stages: int
     node_family: str = "gauss"

@@ -26,7 +26,7 @@ kappa_{m+1} = gamma_m / 2 (consecutive half kicks merged).  (The method is
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import ClassVar
 
 import jax
@@ -36,7 +36,7 @@ from jax import lax
 
 from integrators import tableaus
 from integrators.base import Carry, ImplicitIntegrator, Integrator, StepInfo
-from integrators.newton import newton_solve
+from integrators.newton import NewtonSettings, newton_solve
 from integrators.problems import HamiltonianProblem
 
 __all__ = ["SPRK", "VerletComposition"]
@@ -44,12 +44,13 @@ __all__ = ["SPRK", "VerletComposition"]
 
 @dataclass(frozen=True)
 class SPRK(ImplicitIntegrator):
-    """Partitioned Runge-Kutta method of a tableau pair; implicit (Newton) in general.
-
-    Full Newton by default: on Kepler (s = 2..6) "reuse" measured 1.0-1.6x its step time, and
-    "simplified", 0.7x from s = 4, ends at tol, not at round-off (integrators/newton.py)."""
+    """Partitioned Runge-Kutta method of a tableau pair; implicit (Newton) in general."""
 
     tableau: tableaus.PartitionedTableau
+    # Newton's iterates with one or two fewer factorizations per step (integrators/newton.py), measured
+    # 0.90-0.95x the step time of full Newton on Kepler (s = 1..6), 0.60x for sprk-gauss-4 on the outer
+    # solar system ("simplified", 0.40x there, ends at tol, not at round-off)
+    newton: NewtonSettings = field(default=NewtonSettings(jacobian="reuse"), kw_only=True)
 
     symplectic: ClassVar[bool] = True
     problem_types: ClassVar[tuple] = (HamiltonianProblem,)
