@@ -105,12 +105,21 @@ def test_reverse_order_chebyshev_does_not_superconverge(s, kepler_suite):
 
 @pytest.mark.parametrize(("name", "h"), [("hp-gauss-2", 0.1), ("hp-cheb-10", 0.3), ("hp-positive-cheb-20", 2.0)])
 def test_energy_and_angular_momentum_bounded_over_ten_thousand_steps(name, h, kepler_suite):
+    # At h = 2 the 20-point orbit is chaotic (a 1e-15 change of p0 grows to 1e-8 within 300 steps), so the
+    # drift ratio of one 10^4-step run is a random variable over round-off: from p0 + (0, k 1e-15),
+    # k = -4..4, it exceeded 0.5 in 2 of 9 runs of the code before the structured Newton matrices and in
+    # 1-2 of 9 after.  The claim is the method's, so each run is classified and most of five runs from
+    # round-off-level changes of p0 (k = -2..2, the unperturbed start among them) must be bounded.
     lagrangian, _ = _problems(kepler_suite)
-    traj = integrate(integrators.get(name), lagrangian, kepler_suite.state0, h, 10_000)
-    per_step, summary = kepler_suite.metrics(traj.times, traj.q, traj.p)
-    assert per_step["energy_error"].max() > 1e-9  # truncation, not round-off, is measured
-    assert metrics.drift_class(per_step["energy_error"]) == "bounded", metrics.drift_ratio(per_step["energy_error"])
-    assert summary["max_angular_momentum_error"] < 1e-11  # a quadratic invariant: kept up to round-off
+    q0, p0 = kepler_suite.state0
+    classes = []
+    for k in range(-2, 3):
+        traj = integrate(integrators.get(name), lagrangian, (q0, p0 + np.array([0.0, k * 1e-15])), h, 10_000)
+        per_step, summary = kepler_suite.metrics(traj.times, traj.q, traj.p)
+        assert per_step["energy_error"].max() > 1e-9  # truncation, not round-off, is measured
+        assert summary["max_angular_momentum_error"] < 1e-11  # a quadratic invariant: kept up to round-off
+        classes.append(metrics.drift_class(per_step["energy_error"]))
+    assert classes.count("bounded") >= 3, classes
 
 
 @pytest.mark.parametrize(("kwargs", "message"), [
