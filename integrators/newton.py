@@ -4,10 +4,14 @@ Solves F(x) = 0 for x of any shape (flattened internally) by
 
     x_{k+1} = x_k - J_k^{-1} F(x_k),
 
-with J_k = dF/dx(x_k) (``jacobian="full"``) or J_0 at the starting point for every correction
+with J_k = dF/dx(x_k) (``jacobian="full"``), J_0 at the starting point for every correction
 (``"simplified"``: one Jacobian and one factorization per solve, linear convergence; HLW Section
-VIII.5).  The Jacobian is the method's structured one where it passes ``jacobian``, else forward-mode
-autodiff of F (the reference that structured Jacobians are tested against).
+VIII.5), or J_k until a correction falls below ``REUSE_BELOW`` and that J_k from there on (``"reuse"``:
+Newton's iterates and round-off accuracy for one or two fewer factorizations per solve; for systems of
+a few unknowns the second loop costs more than the factorizations it saves).  The Jacobian is
+the method's structured one where it passes ``jacobian``, else forward-mode autodiff of F (the
+reference that structured Jacobians are tested against; ``autodiff=True`` uses it even where the
+method passes one, to check or time a method against it).
 
 Stopping rule: the correction is below ``tol * (1 + ||x||_inf)`` (max norm); in the quadratic regime the
 error after that step is of order the square of the correction, so the iterate is at round-off.  The
@@ -32,9 +36,14 @@ import jax.numpy as jnp
 import jax.scipy.linalg
 from jax import lax
 
-__all__ = ["NewtonResult", "NewtonSettings", "newton_solve"]
+__all__ = ["NewtonResult", "NewtonSettings", "linear_solve", "newton_solve"]
 
-JACOBIANS = ("full", "simplified")
+JACOBIANS = ("full", "simplified", "reuse")
+# "reuse" keeps the Jacobian of the first iterate whose correction is below REUSE_BELOW (1 + ||x||): that
+# iterate is within ~1e-4 of the root, so the kept matrix contracts every later correction by ~1e-4 and
+# the error after the stopping correction (<= tol) is ~1e-4 tol, below round-off at the default tol.
+# The two phases run as two loops: a conditional refresh inside one loop cost ~9 us an iteration (n = 54).
+REUSE_BELOW = 1e-4
 
 
 def _positive_int(value, name: str) -> None:
@@ -48,8 +57,9 @@ class NewtonSettings:
 
     tol: float = 1e-12
     max_iter: int = 30
-    jacobian: str = "full"  # "full" or "simplified"
+    jacobian: str = "full"  # "full", "simplified" or "reuse" (module docstring)
     fixed_iterations: int | None = None  # exactly this many corrections (fori_loop), e.g. for ensembles
+    autodiff: bool = False  # jacfwd of F even where the method passes a structured Jacobian (the reference)
 
     def __post_init__(self):
         if isinstance(self.tol, bool) or not (isinstance(self.tol, (int, float)) and math.isfinite(self.tol)
@@ -60,6 +70,9 @@ class NewtonSettings:
             raise ValueError(f"`jacobian` must be one of {', '.join(JACOBIANS)}, got {self.jacobian!r}.")
         if self.fixed_iterations is not None:
             _positive_int(self.fixed_iterations, "fixed_iterations")
+            if self.jacobian == "reuse":
+                raise ValueError("`fixed_iterations` takes jacobian='full' or 'simplified': under jax.vmap, "
+                                 "where a fixed count is for, 'reuse' cannot skip a factorization.")
 
 
 class NewtonResult(NamedTuple):
@@ -70,19 +83,33 @@ class NewtonResult(NamedTuple):
 
 
 def _factor(A):
-    """A factorization of A for :func:`_solve`: 3x3 systems by Cramer's rule (vmapped over an ensemble,
-    batched LAPACK calls on 3x3 matrices cost more than the rest of an LGVI step), others by LU."""
-    if A.shape == (3, 3):
+    """A factorization of A for :func:`_solve`: 2x2 and 3x3 systems by Cramer's rule (vmapped over an
+    ensemble, batched LAPACK calls on 3x3 matrices cost more than the rest of an LGVI step; a 2x2 LAPACK
+    solve costs 15 times the rest of a Kepler acceleration), others by LU with the row permutation formed
+    once (``lu_solve`` rebuilds it from the pivots at every solve: 6x the cost of the two triangular
+    solves at n = 165, the outer solar system's spectral VI)."""
+    if A.shape in ((2, 2), (3, 3)):
         return A
-    return jax.scipy.linalg.lu_factor(A)
+    lu, _, permutation = lax.linalg.lu(A)
+    return lu, permutation
 
 
 def _solve(factored, b):
     if not isinstance(factored, tuple):
+        if factored.shape == (2, 2):
+            (a, c), (d, e) = factored
+            return jnp.stack([e * b[0] - c * b[1], a * b[1] - d * b[0]]) / (a * e - c * d)
         c0, c1, c2 = factored[:, 0], factored[:, 1], factored[:, 2]
         c12 = jnp.cross(c1, c2)
         return jnp.stack([b @ c12, c0 @ jnp.cross(b, c2), c0 @ jnp.cross(c1, b)]) / (c0 @ c12)
-    return jax.scipy.linalg.lu_solve(factored, b)
+    lu, permutation = factored
+    y = jax.scipy.linalg.solve_triangular(lu, b[permutation], lower=True, unit_diagonal=True)
+    return jax.scipy.linalg.solve_triangular(lu, y, lower=False)
+
+
+def linear_solve(A, b):
+    """A^-1 b for a small dense A, as the Newton corrections solve it (Cramer's rule for 2x2 and 3x3)."""
+    return _solve(_factor(A), b)
 
 
 def _cramer(A, b):
@@ -131,18 +158,39 @@ def newton_solve(F, x0, settings: NewtonSettings = NewtonSettings(), jacobian=No
         return jnp.ravel(F(jnp.reshape(x, shape)))
 
     def flat_J(x):
-        if jacobian is None:
+        if jacobian is None or settings.autodiff:
             return jax.jacfwd(flat_F)(x)
         return jnp.reshape(jacobian(jnp.reshape(x, shape)), (x.size, x.size))
 
-    simplified = settings.jacobian == "simplified"
-    fixed = _factor(flat_J(x0)) if simplified else None
+    mode = settings.jacobian
 
-    def correct(x):
-        dx = _solve(fixed if simplified else _factor(flat_J(x)), flat_F(x))
-        return _accept(x - dx, jnp.max(jnp.abs(dx)), jnp.max(jnp.abs(x - dx)), settings.tol)
+    def correct_with(factored):
+        def correct(x):
+            dx = _solve(factored, flat_F(x))
+            return _accept(x - dx, jnp.max(jnp.abs(dx)), jnp.max(jnp.abs(x - dx)), settings.tol)
+        return correct
 
-    x, it, done, finite = _iterate(correct, x0, settings)
+    if mode == "simplified":
+        x, it, done, finite = _iterate(correct_with(_factor(flat_J(x0))), x0, settings)
+    elif mode == "full":
+        x, it, done, finite = _iterate(lambda x: correct_with(_factor(flat_J(x)))(x), x0, settings)
+    else:  # "reuse": Newton until a correction is small, then chord steps with its factorization
+        def newton_cond(carry):
+            _, it, done, finite, _, small = carry
+            return (it < settings.max_iter) & ~done & finite & ~small
+
+        def newton_body(carry):
+            x, it = carry[:2]
+            factored = _factor(flat_J(x))
+            dx = _solve(factored, flat_F(x))
+            x_new, done, finite = _accept(x - dx, jnp.max(jnp.abs(dx)), jnp.max(jnp.abs(x - dx)), settings.tol)
+            small = jnp.max(jnp.abs(dx)) <= REUSE_BELOW * (1.0 + jnp.max(jnp.abs(x_new)))
+            return x_new, it + 1, done, finite, factored, small
+
+        unset = jax.tree_util.tree_map(jnp.zeros_like, jax.eval_shape(_factor, jnp.zeros((x0.size,) * 2, x0.dtype)))
+        x, it, done, finite, fixed, _ = lax.while_loop(
+            newton_cond, newton_body, (x0, jnp.int32(0), jnp.bool_(False), jnp.bool_(True), unset, jnp.bool_(False)))
+        x, it, done, finite = _iterate(correct_with(fixed), x, settings, start=(it, done, finite))
     residual = jnp.max(jnp.abs(flat_F(x))) if x.size else jnp.float64(0.0)
     return NewtonResult(jnp.reshape(x, shape), it, residual, done & finite & jnp.isfinite(residual))
 
@@ -166,8 +214,9 @@ def _accept(x_new, size, x_size, tol):
     return x_new, size <= tol * (1.0 + x_size), jnp.isfinite(size)
 
 
-def _iterate(correct, x0, settings):
-    """Corrections from x0: (x, iterations, last one met the stopping rule, last one finite).
+def _iterate(correct, x0, settings, start=None):
+    """Corrections from x0: (x, iterations, last one met the stopping rule, last one finite); ``start``
+    continues a solve that has taken ``(iterations, done, finite)`` already.
 
     With ``fixed_iterations = k`` the first k - 1 corrections run in a ``fori_loop`` that carries x
     alone (their tests are dead code), and the k-th is tested: the result is that of k tested ones."""
@@ -185,4 +234,5 @@ def _iterate(correct, x0, settings):
         x, done, finite = correct(x)
         return x, it + 1, done, finite
 
-    return lax.while_loop(cond, body, (x0, jnp.int32(0), jnp.bool_(False), jnp.bool_(True)))
+    it, done, finite = start or (jnp.int32(0), jnp.bool_(False), jnp.bool_(True))
+    return lax.while_loop(cond, body, (x0, it, done, finite))
