@@ -11,7 +11,7 @@ from suites import kepler
 
 @pytest.fixture(scope="module")
 def results(tmp_path_factory):
-    return suites.run("kepler", integrators=["stormer-verlet", "galerkin-lobatto-4-gauss-5"], h=2.0, steps=40,
+    return suites.run("kepler", integrators=["stormer-verlet", "galerkin-lobatto-3-gauss-4"], h=2.0, steps=40,
                       params={"e": 0.6}, log_dir=tmp_path_factory.mktemp("logs"))
 
 
@@ -23,12 +23,12 @@ def test_run_returns_the_metrics_the_series_and_the_trajectory(results):
     assert verlet.metrics["final_position_error"] == pytest.approx(np.linalg.norm(verlet.trajectory.q[-1] - q_exact[-1]))
     series = verlet.to_pandas()
     assert list(series.columns[:2]) == ["t", "position_error"] and len(series) == 41
-    assert results[1].error and "did not converge" in results[1].error  # h = 2 (a third of the orbit): too long
+    assert results[1].error and "did not converge" in results[1].error  # h = 2 (a third of the orbit): no root near the first step's guess
 
 
 def test_results_as_tables(results, tmp_path):
     frame = results.to_pandas()
-    assert list(frame["integrator"]) == ["stormer-verlet", "galerkin-lobatto-4-gauss-5"]
+    assert list(frame["integrator"]) == ["stormer-verlet", "galerkin-lobatto-3-gauss-4"]
     assert frame.loc[0, "final_position_error"] == results[0].metrics["final_position_error"]
     with results.to_csv(tmp_path / "r.csv").open() as f:
         rows = list(csv.DictReader(f))
