@@ -21,6 +21,11 @@ member of an ensemble then does the same work, with no convergence test per iter
 ``converged`` still says whether the last correction met the rule: a member that needed more is
 reported, never silently wrong.
 
+Derivatives: the solve is ``lax.custom_root``, so JAX differentiates its root implicitly, F(x*(theta),
+theta) = 0 giving dx*/dtheta = -(dF/dx)^-1 dF/dtheta with dF/dx formed by forward-mode autodiff at the
+root, in forward and reverse mode (``jax.grad`` through a trajectory); the Newton iterations themselves
+are never differentiated.  The iterates, and so the trajectories, are those of the loops alone.
+
 3x3 systems are solved by Cramer's rule.  In the component form (x a tuple of 3 scalar arrays, see
 :func:`newton_solve`) that is all scalar expressions, for kernels vmapped over large ensembles.
 """
@@ -147,9 +152,13 @@ def newton_solve(F, x0, settings: NewtonSettings = NewtonSettings(), jacobian=No
         if len(x0) != 3 or jacobian is None:
             raise ValueError("the component form takes 3 components and a `jacobian`.")
         correct, residual_norm = _component_form(F, x0, settings, jacobian)
-        x, it, done, finite = _iterate(correct, x0, settings)
-        residual = residual_norm(x)
-        return NewtonResult(x, it, residual, done & finite & jnp.isfinite(residual))
+
+        def solve_components(_, x0):
+            x, it, done, finite = _iterate(correct, x0, settings)
+            return x, _diagnostics(it, residual_norm(x), done & finite)
+
+        x, aux = lax.custom_root(F, x0, solve_components, _component_tangent_solve, has_aux=True)
+        return NewtonResult(x, *_from_diagnostics(aux))
 
     shape = jnp.shape(x0)
     x0 = jnp.ravel(jnp.asarray(x0))
@@ -162,6 +171,41 @@ def newton_solve(F, x0, settings: NewtonSettings = NewtonSettings(), jacobian=No
             return jax.jacfwd(flat_F)(x)
         return jnp.reshape(jacobian(jnp.reshape(x, shape)), (x.size, x.size))
 
+    def solve(_, x0):
+        x, it, done, finite = _array_form(flat_F, flat_J, x0, settings)
+        residual = jnp.max(jnp.abs(flat_F(x))) if x.size else jnp.zeros((), x.dtype)
+        return x, _diagnostics(it, residual, done & finite)
+
+    x, aux = lax.custom_root(flat_F, x0, solve, _tangent_solve, has_aux=True) if x0.size else solve(flat_F, x0)
+    return NewtonResult(jnp.reshape(x, shape), *_from_diagnostics(aux))
+
+
+# custom_root's derivative rule gives its aux outputs tangents of their own dtype, which JAX refuses for
+# integer and boolean outputs: the diagnostics cross it as floats (exact: counts below 2^24).
+def _diagnostics(iterations, residual, converged):
+    return jnp.stack([iterations.astype(residual.dtype), residual,
+                      (converged & jnp.isfinite(residual)).astype(residual.dtype)])
+
+
+def _from_diagnostics(aux):
+    """(iterations, residual, converged) of NewtonResult."""
+    return aux[0].astype(jnp.int32), aux[1], aux[2] > 0
+
+
+def _tangent_solve(g, y):
+    """dF/dx^-1 y for the implicit derivative, with g the linear map dF/dx at the root."""
+    return linear_solve(jax.jacfwd(g)(y), y)
+
+
+def _component_tangent_solve(g, y):
+    """:func:`_tangent_solve` in the component form: the columns of dF/dx are g of the unit vectors."""
+    one, zero = jnp.ones_like(y[0]), jnp.zeros_like(y[0])
+    columns = [g(e) for e in ((one, zero, zero), (zero, one, zero), (zero, zero, one))]
+    return _cramer(tuple(tuple(columns[j][i] for j in range(3)) for i in range(3)), y)
+
+
+def _array_form(flat_F, flat_J, x0, settings):
+    """The corrections of the array form from x0: (x, iterations, done, finite) as :func:`_iterate`."""
     mode = settings.jacobian
 
     def correct_with(factored):
@@ -171,28 +215,26 @@ def newton_solve(F, x0, settings: NewtonSettings = NewtonSettings(), jacobian=No
         return correct
 
     if mode == "simplified":
-        x, it, done, finite = _iterate(correct_with(_factor(flat_J(x0))), x0, settings)
-    elif mode == "full":
-        x, it, done, finite = _iterate(lambda x: correct_with(_factor(flat_J(x)))(x), x0, settings)
-    else:  # "reuse": Newton until a correction is small, then chord steps with its factorization
-        def newton_cond(carry):
-            _, it, done, finite, _, small = carry
-            return (it < settings.max_iter) & ~done & finite & ~small
+        return _iterate(correct_with(_factor(flat_J(x0))), x0, settings)
+    if mode == "full":
+        return _iterate(lambda x: correct_with(_factor(flat_J(x)))(x), x0, settings)
+    # "reuse": Newton until a correction is small, then chord steps with its factorization
+    def newton_cond(carry):
+        _, it, done, finite, _, small = carry
+        return (it < settings.max_iter) & ~done & finite & ~small
 
-        def newton_body(carry):
-            x, it = carry[:2]
-            factored = _factor(flat_J(x))
-            dx = _solve(factored, flat_F(x))
-            x_new, done, finite = _accept(x - dx, jnp.max(jnp.abs(dx)), jnp.max(jnp.abs(x - dx)), settings.tol)
-            small = jnp.max(jnp.abs(dx)) <= REUSE_BELOW * (1.0 + jnp.max(jnp.abs(x_new)))
-            return x_new, it + 1, done, finite, factored, small
+    def newton_body(carry):
+        x, it = carry[:2]
+        factored = _factor(flat_J(x))
+        dx = _solve(factored, flat_F(x))
+        x_new, done, finite = _accept(x - dx, jnp.max(jnp.abs(dx)), jnp.max(jnp.abs(x - dx)), settings.tol)
+        small = jnp.max(jnp.abs(dx)) <= REUSE_BELOW * (1.0 + jnp.max(jnp.abs(x_new)))
+        return x_new, it + 1, done, finite, factored, small
 
-        unset = jax.tree_util.tree_map(jnp.zeros_like, jax.eval_shape(_factor, jnp.zeros((x0.size,) * 2, x0.dtype)))
-        x, it, done, finite, fixed, _ = lax.while_loop(
-            newton_cond, newton_body, (x0, jnp.int32(0), jnp.bool_(False), jnp.bool_(True), unset, jnp.bool_(False)))
-        x, it, done, finite = _iterate(correct_with(fixed), x, settings, start=(it, done, finite))
-    residual = jnp.max(jnp.abs(flat_F(x))) if x.size else jnp.float64(0.0)
-    return NewtonResult(jnp.reshape(x, shape), it, residual, done & finite & jnp.isfinite(residual))
+    unset = jax.tree_util.tree_map(jnp.zeros_like, jax.eval_shape(_factor, jnp.zeros((x0.size,) * 2, x0.dtype)))
+    x, it, done, finite, fixed, _ = lax.while_loop(
+        newton_cond, newton_body, (x0, jnp.int32(0), jnp.bool_(False), jnp.bool_(True), unset, jnp.bool_(False)))
+    return _iterate(correct_with(fixed), x, settings, start=(it, done, finite))
 
 
 def _component_form(F, x0, settings, jacobian):
