@@ -24,17 +24,19 @@ def _rate(spec, family, counts):
     return metrics.fit_rate(ns, errors, floor=1e-12), errors
 
 
-@pytest.mark.parametrize(("family", "spec"), [
-    ("spectral-lie-cayley", pendulum3d.REGULAR),
-    pytest.param("spectral-lie-exp", pendulum3d.REGULAR, marks=pytest.mark.slow),
-    pytest.param("spectral-lie-cayley", rigid_body.SPEC, marks=pytest.mark.slow),
-    pytest.param("spectral-lie-exp", rigid_body.SPEC, marks=pytest.mark.slow),
+@pytest.mark.parametrize(("family", "spec", "first"), [
+    ("spectral-lie-cayley", pendulum3d.REGULAR, 3),
+    pytest.param("spectral-lie-exp", pendulum3d.REGULAR, 3, marks=pytest.mark.slow),
+    pytest.param("spectral-lie-cayley", rigid_body.SPEC, 3, marks=pytest.mark.slow),
+    # the free body in the exp chart gains about 3 decades a node: from n = 3 only three errors lie
+    # above the round-off floor, too few to fit, so the counts start at 2
+    pytest.param("spectral-lie-exp", rigid_body.SPEC, 2, marks=pytest.mark.slow),
     # the chaotic default orbit turns by up to ~4 rad per step at h = 0.6: only the exp chart reaches past pi
-    pytest.param("spectral-lie-exp", pendulum3d.SPEC, marks=pytest.mark.slow),
+    pytest.param("spectral-lie-exp", pendulum3d.SPEC, 3, marks=pytest.mark.slow),
 ], ids=["cayley-pendulum-regular", "exp-pendulum-regular", "cayley-free-body", "exp-free-body",
         "exp-pendulum-default"])
-def test_geometric_convergence_in_n(family, spec):
-    fit, errors = _rate(spec, family, range(3, 12))
+def test_geometric_convergence_in_n(family, spec, first):
+    fit, errors = _rate(spec, family, range(first, 12))
     assert len(fit.used_points) >= 4, errors
     assert fit.r2 >= 0.9 and fit.value > 0.3, (fit, errors)  # at least 0.3 decades per node
 
