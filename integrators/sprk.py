@@ -6,8 +6,13 @@
     P_i = p + h sum_j abar_ij L_j,   L_i = -dH/dq(Q_i, P_i)
     q'  = q + h sum_i b_i K_i,       p'  = p + h sum_i bbar_i L_i
 
-solved for the stage slopes (K, L) by Newton from K_i = dH/dp(q, p),
-L_i = -dH/dq(q, p).  It is symplectic when the pair satisfies
+solved for the stage slopes (K, L) by Newton.  The first step starts from
+K_i = dH/dp(q, p), L_i = -dH/dq(q, p); every later one from the previous
+step's slopes extrapolated by their interpolating polynomial in c (HLW
+Section VIII.6.1, starting approximations): for a collocation method the
+slopes are u'(t_n + c_i h), so evaluating the degree s-1 interpolant of the
+old slopes at 1 + c_i errs by O(h^s) where the constant guess errs by O(h).
+The slopes travel in the carry's warm start.  It is symplectic when the pair satisfies
 b_i abar_ij + bbar_j a_ji = b_i bbar_j and b = bbar (HLW Theorem VI.4.6),
 which :class:`~integrators.tableaus.PartitionedTableau` checks on
 construction.
@@ -92,17 +97,35 @@ class SPRK(ImplicitIntegrator):
 
         return residual, jacobian
 
+    def init(self, problem, state0, h):
+        """The first step's slopes: f(q0, p0) at every stage (constant slopes extrapolate to themselves)."""
+        carry = super().init(problem, state0, h)
+        q, p = carry.state
+        f_q, f_p = problem.vector_field(q, p)
+        s = len(self.tableau.b)
+        return carry._replace(warm=jnp.stack([jnp.broadcast_to(f_q, (s, q.shape[0])),
+                                              jnp.broadcast_to(f_p, (s, q.shape[0]))]))
+
+    @property
+    def extrapolation(self) -> np.ndarray:
+        """E_ij = l_j(1 + c_i), l_j the Lagrange basis on the nodes c: the last step's slopes at the nodes
+        of this one (module docstring)."""
+        c = np.asarray(self.tableau.c, np.float64)
+        if len(c) == 1:
+            return np.ones((1, 1))
+        x = 1.0 + c
+        return np.stack([np.prod([(x - c[m]) / (c[j] - c[m]) for m in range(len(c)) if m != j], axis=0)
+                         for j in range(len(c))], axis=1)
+
     def step(self, problem, carry, h):
         q, p = carry.state
         b, b_bar = jnp.asarray(self.tableau.B), jnp.asarray(self.tableau.B_bar)
-        s = b.shape[0]
         residual, jacobian = self.newton_system(problem, q, p, h)
-        f_q, f_p = problem.vector_field(q, p)
-        guess = jnp.stack([jnp.broadcast_to(f_q, (s, q.shape[0])), jnp.broadcast_to(f_p, (s, q.shape[0]))])
+        guess = jnp.einsum("ij,ujd->uid", jnp.asarray(self.extrapolation), carry.warm)
         sol = newton_solve(residual, guess, self.newton, jacobian)
         K, L = sol.x
         state = (q + h * b @ K, p + h * b_bar @ L)
-        return Carry(state), StepInfo(sol.iterations, sol.residual, sol.converged)
+        return Carry(state, sol.x), StepInfo(sol.iterations, sol.residual, sol.converged)
 
 
 @dataclass(frozen=True)
