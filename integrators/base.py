@@ -17,11 +17,18 @@ integrator can be a static argument of ``jax.jit`` (its settings are part of the
 :class:`ImplicitIntegrator` adds one field, ``newton`` (integrators/newton.py), and
 :class:`ExternalIntegrator` is for methods that are not JAX code (scipy's DOP853): they provide
 ``run(problem, state0, h, n_steps) -> Trajectory`` instead of ``init``/``step``.
+
+Cost: ``evaluations(iterations)`` is the number of force (or gradient) evaluations of a run whose steps
+took the Newton ``iterations`` of its Trajectory: stages per step for explicit methods, stages times the
+residual evaluations of the solve (iterations + 1) for implicit ones; Jacobians are not counted.  None
+where a method does not report it.  :func:`integrators.integrate` stores it in ``Trajectory.evaluations``;
+external methods count their own (scipy's and diffrax's function evaluations).
 """
 
 from __future__ import annotations
 
 import abc
+import importlib.util
 from dataclasses import dataclass, field
 from typing import Any, ClassVar, NamedTuple
 
@@ -33,7 +40,18 @@ from jax.tree_util import register_static
 from integrators.newton import NewtonSettings
 
 __all__ = ["Carry", "ConvergenceError", "ExternalIntegrator", "ImplicitIntegrator", "IntegrationError", "Integrator",
-           "NonFiniteStateError", "StepInfo", "Trajectory"]
+           "MissingExtra", "NonFiniteStateError", "StepInfo", "Trajectory", "require"]
+
+
+class MissingExtra(RuntimeError):
+    """An optional dependency is not installed; the message names the extra that brings it."""
+
+
+def require(extra: str, *modules: str, what: str) -> None:
+    """MissingExtra unless every module is importable: ``what`` needs them, ``pip install 'geomint[extra]'``."""
+    missing = [m for m in modules if importlib.util.find_spec(m) is None]
+    if missing:
+        raise MissingExtra(f"{what} needs {', '.join(missing)} (not installed): pip install 'geomint[{extra}]'")
 
 
 class StepInfo(NamedTuple):
@@ -66,6 +84,7 @@ class Trajectory:
     residuals: np.ndarray  # (n_steps,)
     wall_time_s: float  # run time, compilation excluded
     compile_time_s: float  # 0.0 when the compiled scan came from the cache
+    evaluations: int | None = None  # force (or gradient) evaluations of the run (module docstring); None: unknown
 
 
 class IntegrationError(RuntimeError):
@@ -111,6 +130,10 @@ class _Traits:
     on_group: ClassVar[bool] = False
     requires_separable: ClassVar[bool] = False
     problem_types: ClassVar[tuple] = ()
+
+    def evaluations(self, iterations: np.ndarray) -> int | None:
+        """Force evaluations of a run whose steps took Newton ``iterations`` (module docstring); None: not reported."""
+        return None
 
 
 class Integrator(_Traits, abc.ABC):

@@ -1,4 +1,4 @@
-"""Non-symplectic baselines: classical RK4 (JAX) and scipy's DOP853.
+"""Non-symplectic baselines: classical RK4 (JAX, and projected onto SO(3)), scipy's DOP853, diffrax's adaptive RK.
 
 They show what symplecticity buys: both have energy errors that grow
 secularly on Kepler, where every symplectic method's stays bounded.
@@ -10,12 +10,22 @@ secularly on Kepler, where every symplectic method's stays bounded.
   ``scipy.integrate.solve_ivp``; it is not JAX code and runs once over the
   whole span with output at the step times.  It serves as an outside
   reference and as the peer a user would pick instead.
+- :class:`ProjectedRK4`: RK4 on (R, Pi) with R polar-projected onto SO(3)
+  after each step (the nearest rotation, U V^T of the SVD; HLW Section IV.4).
+- :class:`Diffrax`: diffrax's adaptive Dopri8 (Dormand-Prince 8(7)) or
+  Tsit5 (Tsitouras 5(4)) with a PI controller, the whole span in one
+  ``jit``-compiled ``diffeqsolve`` with output at the step times
+  (``SaveAt(ts=...)``); ``h`` is the initial step, ``rtol``/``atol`` the
+  setting.  A rigid body runs on its quaternion form, (q, Pi) with
+  q' = q (0, Omega) / 2, and R is read from q / |q|.  It needs the extra
+  ``baselines`` (diffrax).
 """
 
 from __future__ import annotations
 
 import time
 from dataclasses import dataclass
+from functools import cache
 from typing import ClassVar
 
 import jax
@@ -23,10 +33,11 @@ import jax.numpy as jnp
 import numpy as np
 from scipy.integrate import solve_ivp
 
-from integrators.base import Carry, ExternalIntegrator, IntegrationError, Integrator, StepInfo, Trajectory
+from integrators import so3
+from integrators.base import Carry, ExternalIntegrator, IntegrationError, Integrator, StepInfo, Trajectory, require
 from integrators.problems import HamiltonianProblem, RigidBodyProblem
 
-__all__ = ["DOP853", "RK4"]
+__all__ = ["DOP853", "RK4", "Diffrax", "ProjectedRK4"]
 
 
 @dataclass(frozen=True)
@@ -51,6 +62,23 @@ class RK4(Integrator):
         p = p + h / 6 * (k1[1] + 2 * k2[1] + 2 * k3[1] + k4[1])
         return Carry((q, p)), StepInfo.explicit()
 
+    def evaluations(self, iterations):
+        """Four vector fields a step."""
+        return 4 * len(iterations)
+
+
+@dataclass(frozen=True)
+class ProjectedRK4(RK4):
+    """RK4 on (R, Pi) with R polar-projected onto SO(3) after each step; explicit, not symplectic."""
+
+    problem_types: ClassVar[tuple] = (RigidBodyProblem,)
+
+    def step(self, problem, carry, h):
+        carry, info = super().step(problem, carry, h)
+        R, Pi = carry.state
+        U, _, Vt = jnp.linalg.svd(R)
+        return Carry((U @ Vt, Pi)), info
+
 
 @dataclass(frozen=True)
 class DOP853(ExternalIntegrator):
@@ -63,10 +91,7 @@ class DOP853(ExternalIntegrator):
     problem_types: ClassVar[tuple] = (HamiltonianProblem,)
 
     def __post_init__(self):
-        for name in ("rtol", "atol"):
-            value = getattr(self, name)
-            if not (np.isfinite(value) and value > 0):
-                raise ValueError(f"`{name}` must be a finite positive number, got {value!r}.")
+        _check_tolerances(self)
 
     def run(self, problem, state0, h, n_steps) -> Trajectory:
         d = problem.dim
@@ -90,4 +115,107 @@ class DOP853(ExternalIntegrator):
             raise IntegrationError(f"DOP853 failed: {sol.message}")
         z = sol.y.T
         steps = np.zeros(n_steps, dtype=np.int32)
-        return Trajectory(times, z[:, :d], z[:, d:], steps, np.zeros(n_steps), wall, compile_time)
+        return Trajectory(times, z[:, :d], z[:, d:], steps, np.zeros(n_steps), wall, compile_time, int(sol.nfev))
+
+
+def _check_tolerances(method) -> None:
+    for name in ("rtol", "atol"):
+        value = getattr(method, name)
+        if not (np.isfinite(value) and value > 0):
+            raise ValueError(f"`{name}` must be a finite positive number, got {value!r}.")
+
+
+# diffrax's solvers: (class name, order); every one is FSAL, so a step costs stages - 1 evaluations.
+DIFFRAX_SOLVERS = {"dopri8": ("Dopri8", 8), "tsit5": ("Tsit5", 5)}
+
+
+@dataclass(frozen=True)
+class Diffrax(ExternalIntegrator):
+    """diffrax's adaptive ``solver`` (a key of DIFFRAX_SOLVERS) at ``rtol``, ``atol`` under a PI controller
+    (pcoeff 0.4, icoeff 1: diffrax's advice for smooth problems); output at t_k = k h, h the first step."""
+
+    solver: str = "dopri8"
+    rtol: float = 1e-10
+    atol: float = 1e-12
+    max_steps: int = 10**7
+
+    problem_types: ClassVar[tuple] = (HamiltonianProblem, RigidBodyProblem)
+
+    def __post_init__(self):
+        if self.solver not in DIFFRAX_SOLVERS:
+            raise ValueError(f"`solver` must be one of {sorted(DIFFRAX_SOLVERS)}, got {self.solver!r}.")
+        _check_tolerances(self)
+
+    @property
+    def order(self) -> int:
+        return DIFFRAX_SOLVERS[self.solver][1]
+
+    def run(self, problem, state0, h, n_steps) -> Trajectory:
+        require("baselines", "diffrax", what=f"the diffrax baseline {self.solver}")
+        import diffrax
+
+        times = h * np.arange(n_steps + 1)
+        solve = _diffrax_solve(self, problem, n_steps)
+        y0 = _to_flat(problem, *state0)
+        t0 = time.perf_counter()
+        compiled = solve.lower(y0, h).compile()
+        compile_time = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        ys, num_steps, ok = compiled(y0, h)
+        ys.block_until_ready()
+        wall = time.perf_counter() - t0
+        if not bool(ok):
+            raise IntegrationError(f"diffrax {self.solver} failed (rtol {self.rtol:g}): more than {self.max_steps} "
+                                   "steps or a non-finite state")
+        q, p = jax.vmap(lambda y: _from_flat(problem, y))(ys)
+        stages = len(getattr(diffrax, DIFFRAX_SOLVERS[self.solver][0]).tableau.c)  # stages - 1
+        return Trajectory(times, np.asarray(q), np.asarray(p), np.zeros(n_steps, dtype=np.int32), np.zeros(n_steps),
+                          wall, compile_time, int(num_steps) * stages + 1)
+
+
+def _to_flat(problem, q, p):
+    """The ODE state: (q, p) of a vector-space problem, (quaternion, Pi) of a rigid body."""
+    if isinstance(problem, RigidBodyProblem):
+        return jnp.concatenate([so3.matrix_to_quat(q), jnp.asarray(p)])
+    return jnp.concatenate([jnp.asarray(q), jnp.asarray(p)])
+
+
+def _from_flat(problem, y):
+    if isinstance(problem, RigidBodyProblem):
+        return so3.quat_to_matrix(y[:4] / jnp.linalg.norm(y[:4])), y[4:]
+    return y[:problem.dim], y[problem.dim:]
+
+
+def _flat_field(problem):
+    """z' of the ODE state (``_to_flat``); on a rigid body the quaternion moves by q' = q (0, Omega) / 2."""
+    if isinstance(problem, RigidBodyProblem):
+        def field(t, y, args):
+            w, v = y[0], y[1:4]
+            R, Pi = _from_flat(problem, y)
+            Omega = problem.angular_velocity(Pi)
+            dw, dv = -jnp.dot(v, Omega) / 2, (w * Omega + jnp.cross(v, Omega)) / 2
+            return jnp.concatenate([dw[None], dv, jnp.cross(Pi, Omega) + problem.moment(R)])
+    else:
+        def field(t, y, args):
+            return jnp.concatenate(problem.vector_field(*_from_flat(problem, y)))
+    return field
+
+
+@cache
+def _diffrax_solve(method: Diffrax, problem, n_steps: int):
+    """The jitted solve ``(y0, h) -> (states at k h, steps taken, success)`` (one per method, problem, n_steps)."""
+    import diffrax
+
+    solver = getattr(diffrax, DIFFRAX_SOLVERS[method.solver][0])()
+    controller = diffrax.PIDController(rtol=method.rtol, atol=method.atol, pcoeff=0.4, icoeff=1.0)
+
+    @jax.jit
+    def solve(y0, h):
+        t_end = h * n_steps
+        ts = h * jnp.arange(n_steps + 1)
+        sol = diffrax.diffeqsolve(diffrax.ODETerm(_flat_field(problem)), solver, 0.0, t_end, h, y0,
+                                  saveat=diffrax.SaveAt(ts=ts), stepsize_controller=controller,
+                                  max_steps=method.max_steps, throw=False)
+        return sol.ys, sol.stats["num_steps"], sol.result == diffrax.RESULTS.successful
+
+    return solve

@@ -167,6 +167,12 @@ class GalerkinVI(ImplicitIntegrator):
     def name(self) -> str:
         return f"galerkin-{self.control}-{self.degree}-{self.quadrature}-{self.r}"
 
+    def evaluations(self, iterations):
+        """Gradients of L at the r quadrature points per residual (iterations + 1 a step, and the final
+        momentum's), and the guess's RK4 accelerations (4 substeps at each of degree + 1 nodes)."""
+        iterations = np.asarray(iterations)
+        return int(np.sum(self.r * (iterations + 2)) + len(iterations) * 4 * self.guess_substeps * (self.degree + 1))
+
     def basis_at(self, tau) -> tuple[np.ndarray, np.ndarray]:
         """Basis values and tau-derivatives at points tau in [0, 1]: two (len(tau), s+1) arrays."""
         tau = np.atleast_1d(np.asarray(tau, dtype=np.float64))

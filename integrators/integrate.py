@@ -240,9 +240,9 @@ def integrate(method, problem, state0, h, n_steps, *, segment_steps: int | None 
         ps.append(p)
         infos.append(info)
         done += length
-    return Trajectory(times, np.concatenate(qs), np.concatenate(ps),
-                      np.concatenate([i.iterations for i in infos]), np.concatenate([i.residual for i in infos]),
-                      wall, compile_time)
+    iterations = np.concatenate([i.iterations for i in infos])
+    return Trajectory(times, np.concatenate(qs), np.concatenate(ps), iterations,
+                      np.concatenate([i.residual for i in infos]), wall, compile_time, method.evaluations(iterations))
 
 
 def _first_non_finite(q, p) -> int | None:

@@ -349,6 +349,10 @@ class LGVI(ImplicitIntegrator):
     on_group: ClassVar[bool] = True
     problem_types: ClassVar[tuple] = (RigidBodyProblem,)
 
+    def evaluations(self, iterations):
+        """Two moments M(R) a step; the Newton solve on F is kinematic (no force)."""
+        return 2 * len(iterations)
+
     def reference_residual(self, problem, mu, f):
         """vee(F J_d - J_d F^T) - mu with F = tau(f): equation (1) with so3.py matrices."""
         F = self.group_map(f)

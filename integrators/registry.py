@@ -3,7 +3,7 @@
 ``REGISTRY`` maps each listed name to a constructor taking keyword options
 (the method's settings; for implicit methods also ``tol`` and ``max_iter``,
 which ``get`` gathers into their ``newton`` settings; ``rtol``/``atol`` for
-DOP853).  ``FAMILIES`` holds the families whose last name part is a count
+DOP853 and diffrax's dopri8 and tsit5).  ``FAMILIES`` holds the families whose last name part is a count
 (stages or nodes); ``get`` accepts any member, e.g. ``spectral-legendre-40``.
 Galerkin methods are also named in full as
 ``galerkin-<control>-<degree>-<quadrature>-<points>``.
@@ -25,7 +25,7 @@ from importlib.metadata import entry_points
 
 from integrators import tableaus
 from integrators.base import ImplicitIntegrator
-from integrators.baselines import DOP853, RK4
+from integrators.baselines import DOP853, RK4, Diffrax, ProjectedRK4
 from integrators.galerkin import CONTROLS, QUADRATURES, GalerkinVI
 from integrators.hp_collocation import HPCollocation, HPLieCollocation, HPPositive
 from integrators.lie_group import LGVI, CayleyMap, ExpMap, SpectralLieVI
@@ -95,6 +95,10 @@ REGISTRY: dict[str, Callable] = {
     # the same classical RK4, on (R, Pi) as a matrix ODE without projection
     "rk4-so3": lambda **o: RK4(**o),
     "dop853": lambda **o: DOP853(**o),
+    "rk4-so3-projected": lambda **o: ProjectedRK4(**o),
+    # diffrax's adaptive RK under jit (the extra `baselines`); rtol/atol as for dop853, h the first step
+    "dopri8": lambda **o: Diffrax("dopri8", **o),
+    "tsit5": lambda **o: Diffrax("tsit5", **o),
 }
 for _family in FAMILIES.values():
     for _n in _family.counts:

@@ -55,6 +55,10 @@ class SPRK(ImplicitIntegrator):
     def order(self) -> int:
         return self.tableau.order
 
+    def evaluations(self, iterations):
+        """The start's vector field, then s stages per residual evaluation (iterations + 1 a step)."""
+        return int(np.sum(self.tableau.B.shape[0] * (np.asarray(iterations) + 1) + 1))
+
     def step(self, problem, carry, h):
         q, p = carry.state
         A, A_bar = jnp.asarray(self.tableau.A), jnp.asarray(self.tableau.A_bar)
@@ -92,6 +96,10 @@ class VerletComposition(Integrator):
     @property
     def order(self) -> int:
         return self.coefficients.order
+
+    def evaluations(self, iterations):
+        """One dH/dq a kick: len(gamma) + 1 a step (the last kick is not merged with the next step's first)."""
+        return (len(self.coefficients.gamma) + 1) * len(iterations)
 
     def step(self, problem, carry, h):
         q, p = carry.state

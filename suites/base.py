@@ -17,7 +17,6 @@ both kinds and is the only place that makes results and logs.
 from __future__ import annotations
 
 import hashlib
-import importlib.util
 import io
 import json
 import math
@@ -29,21 +28,12 @@ from typing import NamedTuple
 
 import numpy as np
 
+from integrators.base import MissingExtra, require  # noqa: F401 (re-exported: the suites' optional extras)
+
 # reference_data/ of the checkout, installed as the package suites.reference_data (pyproject.toml)
 REFERENCE_DIR = resources.files("suites.reference_data")
 
 _TRUE, _FALSE = ("true", "yes", "on", "1"), ("false", "no", "off", "0")
-
-
-class MissingExtra(RuntimeError):
-    """An optional dependency is not installed; the message names the extra that brings it."""
-
-
-def require(extra: str, *modules: str, what: str) -> None:
-    """MissingExtra unless every module is importable: ``what`` needs them, ``pip install 'geomint[extra]'``."""
-    missing = [m for m in modules if importlib.util.find_spec(m) is None]
-    if missing:
-        raise MissingExtra(f"{what} needs {', '.join(missing)} (not installed): pip install 'geomint[{extra}]'")
 
 
 @dataclass(frozen=True)
