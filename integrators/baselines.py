@@ -24,8 +24,8 @@ secularly on Kepler, where every symplectic method's stays bounded.
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
-from functools import cache
 from typing import ClassVar
 
 import jax
@@ -82,10 +82,15 @@ class ProjectedRK4(RK4):
 
 @dataclass(frozen=True)
 class DOP853(ExternalIntegrator):
-    """scipy's adaptive DOP853 at tolerances ``rtol``, ``atol``; output at t_k = k h."""
+    """scipy's adaptive DOP853 at tolerances ``rtol``, ``atol``; output at t_k = k h.
+
+    The right-hand side is the problem's vector field jitted (a JAX call per evaluation), or
+    ``numpy_field(t, z)`` of z = (q, p) where the suite has one (the plain scipy user's code).
+    """
 
     rtol: float = 1e-10
     atol: float = 1e-12
+    numpy_field: Callable | None = None
 
     order: ClassVar[int] = 8
     problem_types: ClassVar[tuple] = (HamiltonianProblem,)
@@ -108,7 +113,8 @@ class DOP853(ExternalIntegrator):
 
         times = h * np.arange(n_steps + 1)
         t0 = time.perf_counter()
-        sol = solve_ivp(lambda t, z: np.asarray(field(z)), (0.0, times[-1]), z0, method="DOP853",
+        rhs = self.numpy_field or (lambda t, z: np.asarray(field(z)))
+        sol = solve_ivp(rhs, (0.0, times[-1]), z0, method="DOP853",
                         t_eval=times, rtol=self.rtol, atol=self.atol)
         wall = time.perf_counter() - t0
         if sol.status != 0:
@@ -155,11 +161,13 @@ class Diffrax(ExternalIntegrator):
         import diffrax
 
         times = h * np.arange(n_steps + 1)
-        solve = _diffrax_solve(self, problem, n_steps)
         y0 = _to_flat(problem, *state0)
-        t0 = time.perf_counter()
-        compiled = solve.lower(y0, h).compile()
-        compile_time = time.perf_counter() - t0
+        key, compile_time = (self, problem, n_steps), 0.0
+        if key not in _DIFFRAX_COMPILED:
+            t0 = time.perf_counter()
+            _DIFFRAX_COMPILED[key] = _diffrax_solve(self, problem, n_steps).lower(y0, h).compile()
+            compile_time = time.perf_counter() - t0
+        compiled = _DIFFRAX_COMPILED[key]
         t0 = time.perf_counter()
         ys, num_steps, ok = compiled(y0, h)
         ys.block_until_ready()
@@ -201,7 +209,9 @@ def _flat_field(problem):
     return field
 
 
-@cache
+_DIFFRAX_COMPILED: dict = {}  # (method, problem, n_steps) -> the compiled solve (run time apart from compile time)
+
+
 def _diffrax_solve(method: Diffrax, problem, n_steps: int):
     """The jitted solve ``(y0, h) -> (states at k h, steps taken, success)`` (one per method, problem, n_steps)."""
     import diffrax

@@ -322,6 +322,13 @@ class HPLieCollocation(ImplicitIntegrator):
     def __post_init__(self):
         self.chart_scheme  # noqa: B018 -- validates stages, nodes and rule now
 
+    def evaluations(self, iterations):
+        """Forces at the rule's points per residual (iterations + 1 a step, and Pi_{k+1}'s), and the guess's
+        RK4 accelerations (4 per substep, GUESS_SUBSTEPS to each of the s nodes)."""
+        iterations = np.asarray(iterations)
+        points = len(self.chart_scheme.rule.w)
+        return int(np.sum(points * (iterations + 2)) + len(iterations) * 4 * GUESS_SUBSTEPS * self.stages)
+
     @property
     def order(self) -> int | None:
         return self.chart_scheme.order

@@ -71,6 +71,13 @@ HAMILTONIAN = HamiltonianProblem(energy, dim=2, separable=True, invariants=INVAR
 LAGRANGIAN = LagrangianProblem(lagrangian, dim=2, invariants=INVARIANTS, name="kepler")
 
 
+def numpy_field(t, z):
+    """z' = (p, -q / |q|^3) of z = (q, p) in plain numpy: the right-hand side a scipy user would write."""
+    q = z[:2]
+    r3 = (q[0] * q[0] + q[1] * q[1]) ** 1.5
+    return np.array([z[2], z[3], -q[0] / r3, -q[1] / r3])
+
+
 def initial_state(e: float) -> tuple[np.ndarray, np.ndarray]:
     return np.array([1.0 - e, 0.0]), np.array([0.0, np.sqrt((1.0 + e) / (1.0 - e))])
 

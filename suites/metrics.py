@@ -13,6 +13,9 @@ Fitting rules (stated once here, used by the CLI and the tests):
   last n with E >= ``ceiling`` (default 0.1: pre-asymptotic), n_hi the first
   n > n_lo with E < ``floor`` (default 1e-8: well above the round-off floor
   so that the plateau never enters); used points n_lo <= n < n_hi.
+- **Standard error**: every fit reports the standard error of its slope
+  (``scipy.stats.linregress``: the residuals' spread over the spread of
+  the abscissae, n - 2 degrees of freedom; nan with fewer than 3 points).
 - **Drift** (``drift_ratio``): split the run into ``intervals`` equal
   pieces, take the max |error| in each, fit a line through those maxima
   against the interval index i = 1..m; the ratio slope * m / mean(maxima)
@@ -27,7 +30,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["Fit", "drift_class", "drift_ratio", "fit_order", "fit_rate", "invariant_errors"]
+__all__ = ["Fit", "drift_class", "drift_ratio", "fit_order", "fit_rate", "invariant_errors", "linear_fit"]
 
 
 @dataclass(frozen=True)
@@ -37,10 +40,14 @@ class Fit:
     r2: float
     used_points: list  # the h or n values the fit used
     intercept: float = float("nan")  # of log10 E against log10 h (order) or n (rate)
+    stderr: float = float("nan")  # standard error of the slope (module docstring)
 
     def to_json(self, expected=None) -> dict:
-        return {"kind": self.kind, "value": self.value, "r2": self.r2, "expected": expected,
+        return {"kind": self.kind, "value": self.value, "stderr": self.stderr, "r2": self.r2, "expected": expected,
                 "used_points": list(self.used_points)}
+
+    def __str__(self) -> str:
+        return f"{self.value:.2f} +- {self.stderr:.2f}"
 
 
 def invariant_errors(invariants, q, p, relative=()) -> dict:
@@ -59,12 +66,16 @@ def invariant_errors(invariants, q, p, relative=()) -> dict:
     return out
 
 
-def _linear_fit(x, y) -> tuple[float, float, float]:
-    slope, intercept = np.polyfit(x, y, 1)
-    resid = y - (slope * x + intercept)
+def linear_fit(x, y) -> tuple[float, float, float, float]:
+    """Least squares y = slope x + intercept: (slope, intercept, R^2, standard error of the slope)."""
+    from scipy.stats import linregress
+
+    x, y = np.asarray(x, float), np.asarray(y, float)
+    fit = linregress(x, y)
     total = np.sum((y - y.mean()) ** 2)
-    r2 = 1.0 - np.sum(resid**2) / total if total > 0 else 1.0
-    return float(slope), float(intercept), float(r2)
+    r2 = fit.rvalue**2 if total > 0 else 1.0
+    stderr = fit.stderr if len(x) > 2 else float("nan")
+    return float(fit.slope), float(fit.intercept), float(r2), float(stderr)
 
 
 def fit_order(hs, errors, ceiling=1e-2, floor=1e-11, min_points=3) -> Fit:
@@ -76,8 +87,8 @@ def fit_order(hs, errors, ceiling=1e-2, floor=1e-11, min_points=3) -> Fit:
     keep[1:] &= errors[1:] < errors[:-1]
     if keep.sum() < min_points:
         return Fit("order", float("nan"), float("nan"), hs[keep].tolist())
-    slope, intercept, r2 = _linear_fit(np.log10(hs[keep]), np.log10(errors[keep]))
-    return Fit("order", slope, r2, hs[keep].tolist(), intercept)
+    slope, intercept, r2, stderr = linear_fit(np.log10(hs[keep]), np.log10(errors[keep]))
+    return Fit("order", slope, r2, hs[keep].tolist(), intercept, stderr)
 
 
 def fit_rate(ns, errors, ceiling=1e-1, floor=1e-8, min_points=3) -> Fit:
@@ -92,8 +103,8 @@ def fit_rate(ns, errors, ceiling=1e-1, floor=1e-8, min_points=3) -> Fit:
     used = slice(lo, hi)
     if hi - lo < min_points:
         return Fit("rate", float("nan"), float("nan"), ns[used].tolist())
-    slope, intercept, r2 = _linear_fit(ns[used], np.log10(errors[used]))
-    return Fit("rate", -slope, r2, [int(n) for n in ns[used]], intercept)
+    slope, intercept, r2, stderr = linear_fit(ns[used], np.log10(errors[used]))
+    return Fit("rate", -slope, r2, [int(n) for n in ns[used]], intercept, stderr)
 
 
 def drift_ratio(errors, intervals: int = 10) -> float:

@@ -75,7 +75,7 @@ def test_converge_nodes_json_and_plot(capsys, tmp_path):
     data = json.loads(path.read_text())
     assert data["vary"] == "nodes" and data["integrator"] == "spectral-legendre"
     assert [p["nodes"] for p in data["points"]] == list(range(20, 25))
-    assert set(data["fit"]) == {"kind", "value", "r2", "expected", "used_points"}
+    assert set(data["fit"]) == {"kind", "value", "stderr", "r2", "expected", "used_points"}
     assert data["fit"]["kind"] == "rate" and data["predicted_rho"] == pytest.approx(1.3422, abs=1e-4)
     assert plot.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 

@@ -125,6 +125,21 @@ def run_rebound(method: str, h: float | None, years: float) -> Row:
                _truth_error(at_near, model_truth(t_at)))
 
 
+def heyoka_equations(suite_name: str):
+    """heyoka's expression of a vector-space suite's equations, in z = (q, p) for Kepler and per body
+    (x, y, z, vx, vy, vz) for the outer solar system (heyoka.model.nbody, G = 1)."""
+    import heyoka as hy
+
+    if suite_name == "kepler":
+        x, y, vx, vy = hy.make_vars("x", "y", "vx", "vy")
+        r3 = (x * x + y * y) ** 1.5
+        return [(x, vx), (y, vy), (vx, -x / r3), (vy, -y / r3)]
+    if suite_name == "solar_outer":
+        system = solar_system.n_body_model("outer")
+        return hy.model.nbody(len(system.gm), masses=[float(m) for m in system.gm], Gconst=1.0)
+    raise ValueError(f"no heyoka equations for suite {suite_name!r} (kepler, solar_outer)")
+
+
 def run_heyoka(years: float, tol: float = 1e-15) -> Row:
     """heyoka's adaptive Taylor integrator on the same model (compile timed apart)."""
     import heyoka as hy
@@ -132,7 +147,7 @@ def run_heyoka(years: float, tol: float = 1e-15) -> Row:
     data, system = solar_system.reference_data(), solar_system.n_body_model("outer")
     n, masses = len(system.gm), [float(m) for m in system.gm]
     t0 = time.perf_counter()
-    equations = hy.model.nbody(n, masses=masses, Gconst=1.0)
+    equations = heyoka_equations("solar_outer")
     ta = hy.taylor_adaptive(equations, data["state0_outer"].ravel().copy(), tol=tol, compact_mode=True)
     energy = hy.cfunc([hy.model.nbody_energy(n, masses=masses, Gconst=1.0)], vars=[v for v, _ in equations])
     compile_time = time.perf_counter() - t0
@@ -171,5 +186,5 @@ def rows_json(rows: list[Row]) -> dict:
     return {"schema": "geomint.peers/1", "suite": "solar_outer", "rows": [asdict(r) for r in rows]}
 
 
-__all__ = ["GEOMINT", "REBOUND", "Row", "heyoka_available", "implicit", "model_truth", "peer_table", "rebound_available",
+__all__ = ["GEOMINT", "REBOUND", "Row", "heyoka_available", "heyoka_equations", "implicit", "model_truth", "peer_table", "rebound_available",
            "rows_json", "run_geomint", "run_heyoka", "run_rebound"]

@@ -26,13 +26,13 @@ def convergence_plot(study, path) -> None:
         xs = x[used]
         if study.vary == "nodes":
             line = 10 ** (fit.intercept - fit.value * xs)
-            ax.plot(xs, line, "-", color="C0", label=f"fit: {fit.value:.3f} decades/node")
+            ax.plot(xs, line, "-", color="C0", label=f"fit: {fit.value:.3f} +- {fit.stderr:.3f} decades/node")
             if study.expected:
                 ax.plot(xs, line[0] * 10 ** (-study.expected * (xs - xs[0])), "--", color="C3",
                         label=f"predicted 2 log10 rho = {study.expected:.3f}")
         else:
             line = 10**fit.intercept * xs**fit.value
-            ax.plot(xs, line, "-", color="C0", label=f"fit: order {fit.value:.2f}")
+            ax.plot(xs, line, "-", color="C0", label=f"fit: order {fit}")
             if study.expected:
                 ax.plot(xs, line[0] * (xs / xs[0]) ** study.expected, "--", color="C3",
                         label=f"expected order {study.expected}")

@@ -13,7 +13,7 @@ run:      {"suite", "params", "results": [{"integrator", "options", "h", "steps"
            "metrics": {name: value}, "wall_time_s", "compile_time_s", "error", "log"}]}
 converge: {"suite", "params", "integrator", "vary": "h" | "nodes",
            "points": [{"h", "nodes", "error", "wall_time_s", "failure"}],
-           "fit": {"kind", "value", "r2", "expected", "used_points"}, "predicted_rho"}
+           "fit": {"kind", "value", "stderr", "r2", "expected", "used_points"}, "predicted_rho"}
 
 A run whose nonlinear solve did not converge keeps its row, with no metrics and the reason in "error".
 """

@@ -184,7 +184,8 @@ def cmd_converge(args) -> int:
             out.print(f"[red]{p['nodes'] if study.vary == 'nodes' else p['h']:g}: failed: {_failure(p['failure'])}[/red]")
     fit = study.fit
     what = "rate (decades/node)" if fit.kind == "rate" else "order"
-    out.print(f"fitted {what}: {fit.value:.3f} (R^2 = {fit.r2:.4f}, {len(fit.used_points)} points); "
+    out.print(f"fitted {what}: {fit.value:.3f} +- {fit.stderr:.3f} (standard error; R^2 = {fit.r2:.4f}, "
+              f"{len(fit.used_points)} points); "
               f"expected {fmt(study.expected) if fit.kind == 'rate' else study.expected}"
               + (f"; predicted rho = {study.predicted_rho:.4f}" if study.predicted_rho else ""))
     if args.json:
