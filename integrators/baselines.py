@@ -176,7 +176,9 @@ class Diffrax(ExternalIntegrator):
             raise IntegrationError(f"diffrax {self.solver} failed (rtol {self.rtol:g}): more than {self.max_steps} "
                                    "steps or a non-finite state")
         q, p = jax.vmap(lambda y: _from_flat(problem, y))(ys)
-        stages = len(getattr(diffrax, DIFFRAX_SOLVERS[self.solver][0]).tableau.c)  # stages - 1
+        # FSAL: stages - 1 a step taken (accepted or rejected) and the first; from diffrax's step count, a few
+        # evaluations (< 1%, tests/test_work_precision.py) below a direct count
+        stages = len(getattr(diffrax, DIFFRAX_SOLVERS[self.solver][0]).tableau.c)
         return Trajectory(times, np.asarray(q), np.asarray(p), np.zeros(n_steps, dtype=np.int32), np.zeros(n_steps),
                           wall, compile_time, int(num_steps) * stages + 1)
 

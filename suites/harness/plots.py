@@ -62,3 +62,43 @@ def liouville_plot(study: dict, path) -> None:
     Path(path).parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=110)
     plt.close(fig)
+
+
+_MARKERS = {"geomint": "o", "baseline": "s", "peer": "^"}
+
+
+def work_precision_plot(doc: dict, path, metrics: list[str] | None = None) -> None:
+    """Error against warm wall time (left) and force evaluations (right), one row per metric, one curve per
+    method (suites/harness/work_precision.py's JSON document); the legend gives each curve's fitted slope in
+    its setting with its standard error (order in h, decades per node, or the tolerance exponent)."""
+    metrics = metrics or doc["metrics"]
+    fig, axes = plt.subplots(len(metrics), 2, figsize=(12, 4.2 * len(metrics)), dpi=100, squeeze=False)
+    for row, metric in zip(axes, metrics):
+        for i, curve in enumerate(doc["curves"]):
+            pts = [p for p in curve["points"] if p["failure"] is None and p["metrics"].get(metric, 0) > 0]
+            if not pts:
+                continue
+            fit = curve["fits"].get(metric, {}).get("setting")
+            what = {"h": "order", "nodes": "rate", "rtol": "slope in rtol", "tol": "slope in tol"}[curve["vary"]]
+            label = curve["method"] + (f" ({what} {fit['value']:.2f} +- {fit['stderr']:.2f})"
+                                       if fit and fit["value"] is not None and fit["stderr"] is not None else "")
+            style = {"marker": _MARKERS[curve["kind"]], "color": f"C{i % 10}", "label": label,
+                     "linestyle": "-" if curve["kind"] == "geomint" else "--"}
+            error = [p["metrics"][metric] for p in pts]
+            row[0].plot([p["wall_time_s"] for p in pts], error, **style)
+            counted = [(p["evaluations"], e) for p, e in zip(pts, error) if p["evaluations"]]
+            if counted:
+                row[1].plot(*zip(*counted), **style)
+        for ax, cost in zip(row, ("warm wall time (s)", "force evaluations")):
+            ax.set_xscale("log")
+            ax.set_yscale("log")
+            ax.set_xlabel(cost)
+            ax.set_ylabel(metric.replace("_", " "))
+            ax.set_title(f"{doc['suite']} to t = {doc['t_end']:.6g}: {metric}", fontsize=9)
+            ax.grid(True, which="major", alpha=0.3)
+        row[0].legend(fontsize=7)
+    fig.suptitle(f"{doc['suite']}, {doc['span']}: warm wall time (min of {doc['rounds']} interleaved rounds) and force "
+                 "evaluations", fontsize=10)
+    fig.tight_layout()
+    fig.savefig(Path(path))
+    plt.close(fig)

@@ -30,6 +30,7 @@ ends), with heyoka's alongside.
 from __future__ import annotations
 
 import dataclasses
+import itertools
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -260,13 +261,26 @@ def work_precision(s: Study, rounds: int = 5, progress=None) -> dict:
             points[i, value].wall_time_s = min(points[i, value].wall_time_s, runs[i, value]()[2])
     curves = [_curve(sweep, [points[i, v] for v in sweep.values]) for i, sweep in enumerate(s.sweeps)]
     metric_names = sorted({m for c in curves for p in c["points"] for m in p["metrics"]})
-    return {
+    return _finite_or_none({
         "schema": "geomint.work_precision/1", "suite": s.suite, "params": suite.params, "t_end": s.t_end,
         "span": s.span, "n_out": s.n_out, "rounds": rounds, "metrics": metric_names,
         "metric_docs": {m: suite.metric_docs.get(m, "") for m in metric_names},
         "error_metric": suite.error_metric, "curves": curves,
         "ratios": equal_accuracy_ratios(curves, suite.error_metric),
-    }
+    })
+
+
+def _finite_or_none(x):
+    """The document with every non-finite float as None (JSON has no nan)."""
+    if isinstance(x, dict):
+        return {k: _finite_or_none(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_finite_or_none(v) for v in x]
+    if isinstance(x, (float, np.floating)):
+        return float(x) if math.isfinite(x) else None
+    if isinstance(x, np.integer):
+        return int(x)
+    return x
 
 
 def _curve(sweep: Sweep, points: list[Point]) -> dict:
@@ -311,20 +325,25 @@ def _cost_fit(points: list[Point], metric: str) -> dict | None:
 def wall_at(curve: dict, metric: str, target: float) -> float | None:
     """The wall time ``curve`` needs to reach ``target`` in ``metric``: log-log interpolation between the
     Pareto points (sorted by time, each more accurate than every faster one); None outside them."""
-    pts = sorted((p["wall_time_s"], p["metrics"][metric]) for p in curve["points"]
-                 if p["failure"] is None and p["wall_time_s"] and np.isfinite(p["metrics"].get(metric, np.nan))
-                 and p["metrics"][metric] > 0)
+    pts = sorted((p["wall_time_s"], _error(p, metric)) for p in curve["points"]
+                 if p["wall_time_s"] and _error(p, metric) is not None)
     front = []
     for wall, error in pts:
         if not front or error < front[-1][1]:
             front.append((wall, error))
-    for (w0, e0), (w1, e1) in zip(front, front[1:]):
+    for (w0, e0), (w1, e1) in itertools.pairwise(front):
         if e1 <= target <= e0:
             x = (math.log(target) - math.log(e0)) / (math.log(e1) - math.log(e0))
             return math.exp(math.log(w0) + x * (math.log(w1) - math.log(w0)))
     if len(front) == 1 and front[0][1] == target:
         return front[0][0]
     return None
+
+
+def _error(point: dict, metric: str) -> float | None:
+    """The point's positive finite ``metric``, else None."""
+    value = point["metrics"].get(metric)
+    return value if point["failure"] is None and value is not None and math.isfinite(value) and value > 0 else None
 
 
 def _best(curves: list[dict], metric: str, target: float) -> tuple[str, float] | None:
@@ -335,8 +354,7 @@ def _best(curves: list[dict], metric: str, target: float) -> tuple[str, float] |
 def equal_accuracy_ratios(curves: list[dict], metric: str) -> list[dict]:
     """At each decade of ``metric`` that the best geomint method and the best baseline both reach: their wall
     times, the ratio baseline / geomint, and heyoka's (peers') wall time there."""
-    errors = [p["metrics"][metric] for c in curves for p in c["points"]
-              if p["failure"] is None and p["metrics"].get(metric, 0) > 0]
+    errors = [e for c in curves for p in c["points"] if (e := _error(p, metric)) is not None]
     if not errors:
         return []
     rows = []

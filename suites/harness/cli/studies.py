@@ -18,9 +18,15 @@ from suites.harness.cli.common import (
 
 
 def register(sub) -> None:
-    p = sub.add_parser("work-precision", parents=[json_parent("the rows")],
-                       help="Kepler over many orbits: geomint's fastest methods vs scipy DOP853")
-    p.add_argument("--orbits", type=int, default=1000, help="number of orbits (default 1000)")
+    p = sub.add_parser("work-precision", parents=[json_parent("the curves, fits and ratios")],
+                       help="work-precision sets: error against wall time and force evaluations, every method "
+                            "over a sweep of its setting")
+    p.add_argument("suite", help="kepler, rigid_body, pendulum3d_regular or solar_outer")
+    p.add_argument("--integrator", action="append", metavar="NAME",
+                   help="only this method's sweep (a name or label of the study; repeatable)")
+    p.add_argument("--quick", action="store_true", help="two settings a method, a tenth of the span")
+    p.add_argument("--rounds", type=int, default=5, help="interleaved timing rounds (default 5)")
+    p.add_argument("--plot", metavar="PATH", help="PNG of the curves, one row per metric")
     p.set_defaults(func=cmd_work_precision)
 
     p = sub.add_parser("peers", parents=[json_parent("the rows")],
@@ -50,19 +56,57 @@ def check_outputs(args) -> None:
 
 def cmd_work_precision(args) -> int:
     check_outputs(args)
-    from suites.harness.work_precision import work_precision
+    from suites.harness import work_precision as wp
 
-    rows = work_precision(args.orbits, progress=print_progress)
-    table = Table(title=f"kepler e = 0.6, {args.orbits} orbits: final position error and wall time (warm)")
-    for col in ("method", "setting", "final error", "wall_time_s", "DOP853 time / geomint time at equal accuracy"):
+    try:
+        study = wp.study(args.suite, args.integrator, args.quick)
+    except ValueError as exc:
+        raise UsageError(str(exc)) from None
+    if args.rounds < 1:
+        raise UsageError(f"--rounds must be >= 1, got {args.rounds}")
+    doc = wp.work_precision(study, args.rounds, progress=print_progress)
+    metric = doc["error_metric"]
+    table = Table(title=f"{args.suite} to {doc['span']}: {metric} and cost (warm wall time, min of {args.rounds} "
+                        "interleaved rounds; force evaluations)")
+    # fit: the error's slope in the setting (order in h, decades per node, or in the tolerance); vs evals: in
+    # log10 evaluations; both +- their standard errors
+    for col in ("method", "setting", "error", "wall (s)", "evals", "compile (s)", "fit", "vs evals"):
         table.add_column(col, justify="right")
-    for r in rows:
-        table.add_row(r.method, r.setting, fmt(r.final_error), fmt(r.wall_time_s),
-                      "-" if r.ratio is None else f"{r.ratio:.1f}x")
+    for curve in doc["curves"]:
+        fits = curve["fits"].get(metric, {})
+        setting, cost = fits.get("setting"), fits.get("evaluations")
+        for i, p in enumerate(curve["points"]):
+            first = i == 0
+            table.add_row(curve["method"] if first else "", f"{curve['vary']} {_setting(curve, p)}",
+                          p["failure"] or fmt(p["metrics"].get(metric)), fmt(p["wall_time_s"]), fmt(p["evaluations"]),
+                          fmt(p["compile_time_s"]),
+                          f"{setting['value']:.2f} +- {setting['stderr']:.2f}" if first and setting else "",
+                          f"{cost['value']:.2f} +- {cost['stderr']:.2f}" if first and cost else "")
     out.print(table)
+    if doc["ratios"]:
+        ratios = Table(title=f"equal {metric}: best baseline's wall time / best geomint method's (interpolated)")
+        for col in ("error", "geomint", "wall (s)", "baseline", "wall (s)", "ratio", "heyoka wall (s)"):
+            ratios.add_column(col, justify="right")
+        for r in doc["ratios"]:
+            ratios.add_row(f"{r['error']:.0e}", r["geomint"], fmt(r["geomint_wall_s"]), r["baseline"],
+                           fmt(r["baseline_wall_s"]), f"{r['ratio']:.2g}x", fmt(r["peer_wall_s"]))
+        out.print(ratios)
+    if args.plot:
+        from suites.harness.plots import work_precision_plot
+
+        work_precision_plot(doc, args.plot)
+        err.print(f"wrote {args.plot}")
     if args.json:
-        write_json(args.json, {"orbits": args.orbits, "rows": [vars(r) for r in rows]})
+        write_json(args.json, doc)
     return 0
+
+
+def _setting(curve: dict, point: dict) -> str:
+    if curve["vary"] == "h":
+        return f"{point['h']:.4g}"
+    if curve["vary"] == "nodes":
+        return f"{point['setting']:g}, h {point['h']:.4g}"
+    return f"{point['setting']:g}"
 
 
 def cmd_peers(args) -> int:
