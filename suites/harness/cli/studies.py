@@ -80,8 +80,7 @@ def cmd_work_precision(args) -> int:
             table.add_row(curve["method"] if first else "", f"{curve['vary']} {_setting(curve, p)}",
                           p["failure"] or fmt(p["metrics"].get(metric)), fmt(p["wall_time_s"]), fmt(p["evaluations"]),
                           fmt(p["compile_time_s"]),
-                          f"{setting['value']:.2f} +- {setting['stderr']:.2f}" if first and setting else "",
-                          f"{cost['value']:.2f} +- {cost['stderr']:.2f}" if first and cost else "")
+                          _pm(setting) if first else "", _pm(cost) if first else "")
     out.print(table)
     if doc["ratios"]:
         ratios = Table(title=f"equal {metric}: best baseline's wall time / best geomint method's (interpolated)")
@@ -99,6 +98,13 @@ def cmd_work_precision(args) -> int:
     if args.json:
         write_json(args.json, doc)
     return 0
+
+
+def _pm(fit: dict | None) -> str:
+    """A fitted slope +- its standard error ("-" where there were too few points)."""
+    if not fit or fit["value"] is None:
+        return "-"
+    return f"{fit['value']:.2f} +- " + ("-" if fit["stderr"] is None else f"{fit['stderr']:.2f}")
 
 
 def _setting(curve: dict, point: dict) -> str:
