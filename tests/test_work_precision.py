@@ -168,3 +168,38 @@ def test_unknown_method_of_a_study_is_a_usage_error(capsys):
     with pytest.raises(ValueError, match="no work-precision study"):
         wp.study("nonsqueezing")
 
+
+
+def _synthetic_set() -> dict:
+    """A work-precision document of two curves (error = cost^-p), without running anything."""
+    def curve(method, kind, vary, order, scale):
+        points = [{"setting": k, "h": 1.0 / k, "wall_time_s": scale * k, "compile_time_s": 0.1, "evaluations": 10 * k,
+                   "steps": None, "failure": None, "metrics": {"final_error": float(k) ** -order,
+                                                               "max_rel_energy_error": 1e-12}} for k in (10, 20, 40)]
+        fit = {"kind": "order", "value": float(order), "stderr": 0.01, "r2": 1.0, "expected": None, "used_points": []}
+        return {"method": method, "integrator": method, "kind": kind, "vary": vary, "k": None, "points": points,
+                "fits": {"final_error": {"setting": fit, "evaluations": None}}}
+    curves = [curve("fast", wp.GEOMINT, "h", 4, 1e-3), curve("slow", wp.BASELINE, "rtol", 4, 1e-2)]
+    return {"schema": "geomint.work_precision/1", "suite": "toy", "params": {}, "t_end": 10.0, "span": "t = 10",
+            "n_out": 10, "rounds": 5, "metrics": ["final_error", "max_rel_energy_error"], "metric_docs": {},
+            "error_metric": "final_error", "curves": curves, "ratios": wp.equal_accuracy_ratios(curves, "final_error")}
+
+
+def test_ratios_at_equal_accuracy_on_synthetic_curves():
+    rows = _synthetic_set()["ratios"]
+    assert rows and all(r["ratio"] == pytest.approx(10.0) for r in rows)  # same curve, ten times the time
+    assert all(r["geomint"] == "fast" and r["baseline"] == "slow" and r["peer"] is None for r in rows)
+
+
+def test_dashboard_draws_work_precision_sets(tmp_path, capsys):
+    from suites.harness import dashboard
+
+    path = tmp_path / "wp.json"
+    path.write_text(json.dumps(_synthetic_set()))
+    page = dashboard.build([], tmp_path / "site", (), [path])
+    text = page.read_text()
+    assert "Work-precision sets" in text and "toy, t = 10" in text and "work_precision_0.png" in text
+    assert (tmp_path / "site" / "work_precision_0.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert cli.main(["dashboard", "--out", str(tmp_path / "site2"), "--work-precision", str(path)]) == 0
+    assert cli.main(["dashboard", "--out", str(tmp_path / "site3")]) == 2
+    assert "give at least one" in capsys.readouterr().err

@@ -1,12 +1,14 @@
 """A static benchmark dashboard: one HTML page with PNG plots, no server, no network, no script.
 
-    geomint dashboard BENCH.json [BENCH2.json ...] [--converge STUDY.json ...] --out DIR
+    geomint dashboard [BENCH.json ...] [--converge STUDY.json ...] [--work-precision WP.json ...] --out DIR
 
 From the newest run (by its datetime): a table per suite (median time, ratio to the suite's fastest case,
-the suite's error metric, the maximum relative energy error) and a work-precision plot (error against
-time, one marker per integrator setting).  With several runs: trend lines of time and error per case,
+the suite's error metric, the maximum relative energy error) and a plot of the cases' error against time
+(one marker per case, each at its own span).  With several runs: trend lines of time and error per case,
 run by run (ordered by datetime; labelled by commit).  With ``geomint converge --json`` studies:
-their convergence plots.
+their convergence plots.  With ``geomint work-precision --json`` sets: their curves (error against wall
+time and evaluations for the suite's error metric and energy error, titles stating the end time and the
+metric) and the ratios at equal accuracy.
 """
 
 from __future__ import annotations
@@ -66,7 +68,7 @@ def _work_precision(suite: str, cases: dict, metric: str, path: Path) -> bool:
         ax.annotate(label, (t, e), fontsize=7, xytext=(3, 3), textcoords="offset points")
     ax.set_xlabel("median wall time per run (s)")
     ax.set_ylabel(metric)
-    ax.set_title(f"{suite}: work-precision")
+    ax.set_title(f"{suite}: {metric} against time, one point per case (each to t = h x steps)", fontsize=9)
     ax.grid(True, which="both", alpha=0.3)
     _save(plt, fig, path)
     return True
@@ -125,22 +127,49 @@ def _fmt(x) -> str:
     return "-" if x is None or (isinstance(x, float) and not math.isfinite(x)) else f"{x:.3g}"
 
 
-def build(bench_files, out_dir, converge_files=()) -> Path:
+def _work_precision_sets(files, out: Path) -> list[str]:
+    """The curves and the ratio table of each ``geomint work-precision --json`` file."""
+    from suites.harness.plots import work_precision_plot
+
+    e, parts = html.escape, ["<h2>Work-precision sets</h2>"]
+    for i, path in enumerate(files):
+        try:
+            doc = json.loads(Path(path).read_text())
+            if doc.get("schema") != "geomint.work_precision/1":
+                raise ValueError(f"schema {doc.get('schema')!r}")
+        except (OSError, ValueError) as exc:
+            raise ValueError(f"{path}: not a readable `geomint work-precision --json` file ({exc})") from None
+        metrics = [m for m in (doc["error_metric"], "max_rel_energy_error") if m in doc["metrics"]]
+        work_precision_plot(doc, out / f"work_precision_{i}.png", metrics)
+        parts.append(f"<h3>{e(doc['suite'])}, {e(doc['span'])}</h3>"
+                     f'<img src="work_precision_{i}.png" alt="{e(doc["suite"])} work-precision curves">')
+        if doc["ratios"]:
+            parts.append(f"<table><tr><th>{e(doc['error_metric'])}</th><th>best geomint</th><th>wall (s)</th>"
+                         "<th>best baseline</th><th>wall (s)</th><th>ratio</th><th>heyoka wall (s)</th></tr>")
+            parts += [f"<tr><td>{r['error']:.0e}</td><td>{e(r['geomint'])}</td><td>{_fmt(r['geomint_wall_s'])}</td>"
+                      f"<td>{e(r['baseline'])}</td><td>{_fmt(r['baseline_wall_s'])}</td><td>{_fmt(r['ratio'])}</td>"
+                      f"<td>{_fmt(r['peer_wall_s'])}</td></tr>" for r in doc["ratios"]]
+            parts.append("</table>")
+    return parts
+
+
+def build(bench_files, out_dir, converge_files=(), work_precision_files=()) -> Path:
     """Write DIR/index.html and its PNGs; return the page's path."""
-    if not bench_files:
-        raise ValueError("give at least one benchmark JSON file")
+    if not bench_files and not work_precision_files:
+        raise ValueError("give at least one benchmark or work-precision JSON file")
     runs = sorted((bench.load_run(p) for p in bench_files), key=lambda r: r["datetime"])
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    latest = runs[-1]
     e = html.escape
     style = ("body{font-family:sans-serif;margin:2em;max-width:1200px}table{border-collapse:collapse;"
              "margin:1em 0}td,th{border:1px solid #ccc;padding:3px 8px;text-align:right}th{background:#eee}"
              "td:first-child{text-align:left}img{max-width:100%}")
-    newest = (f"<p>Newest run: {e(latest['path'])} ({e(latest['datetime'])}, commit {e(str(latest['commit']))}); "
-              f"{len(runs)} run(s) in all.</p>")
     parts = ["<!DOCTYPE html>", '<html lang="en"><head><meta charset="utf-8"><title>geomint benchmarks</title>',
-             f"<style>{style}</style></head><body>", "<h1>geomint benchmarks</h1>", newest]
+             f"<style>{style}</style></head><body>", "<h1>geomint benchmarks</h1>"]
+    latest = runs[-1] if runs else {"cases": {}}
+    if runs:
+        parts.append(f"<p>Newest run: {e(latest['path'])} ({e(latest['datetime'])}, commit "
+                     f"{e(str(latest['commit']))}); {len(runs)} run(s) in all.</p>")
     for suite, cases in sorted(_suites(latest).items()):
         metric = _error_metric(cases)
         fastest = min(c["median"] for c in cases.values())
@@ -167,6 +196,8 @@ def build(bench_files, out_dir, converge_files=()) -> Path:
                 raise ValueError(f"{path}: not a readable `geomint converge --json` file ({exc})") from None
             if _convergence(study, out / f"converge_{i}.png"):
                 parts.append(f'<img src="converge_{i}.png" alt="convergence {e(str(path))}">')
+    if work_precision_files:
+        parts += _work_precision_sets(work_precision_files, out)
     parts.append("</body></html>")
     page = out / "index.html"
     page.write_text("\n".join(parts) + "\n")

@@ -5,12 +5,12 @@
     geomint converge SUITE --integrator NAME --vary {h,nodes} [--nodes A:B] [--h0 H] [--halvings K]
                      [--param K=V ...] [--json PATH] [--plot PATH]
         (run and converge also take --log DIR, --no-log, --log-every K)
-    geomint work-precision [--orbits N] [--json PATH]
+    geomint work-precision SUITE [--integrator NAME ...] [--quick] [--rounds R] [--plot PATH] [--json PATH]
     geomint peers [--years Y] [--json PATH]
     geomint liouville [--integrator NAME] [--samples 1e3,1e4,...] [--plot PATH] [--json PATH]
     geomint so3-levels [--json PATH]
     geomint bench [--quick] [--json PATH]
-    geomint dashboard BENCH.json [...] [--converge STUDY.json ...] --out DIR
+    geomint dashboard [BENCH.json ...] [--converge STUDY.json ...] [--work-precision WP.json ...] --out DIR
     geomint export-gab BENCH.json -o OUT.json
     geomint gate BASE.json NEW.json [--time-tolerance 10%] [--accuracy-tolerance 2x]
     geomint inspect LOG.mcap [--json]

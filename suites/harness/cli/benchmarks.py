@@ -11,7 +11,7 @@ from pathlib import Path
 from rich.table import Table
 
 from suites.base import require
-from suites.harness.cli.common import check_writable, err, fmt, out
+from suites.harness.cli.common import UsageError, check_writable, err, fmt, out
 
 
 def register(sub) -> None:
@@ -21,8 +21,10 @@ def register(sub) -> None:
     p.set_defaults(func=cmd_bench)
 
     p = sub.add_parser("dashboard", help="a static HTML dashboard from benchmark JSON files")
-    p.add_argument("bench", nargs="+", metavar="BENCH.json")
+    p.add_argument("bench", nargs="*", metavar="BENCH.json")
     p.add_argument("--converge", action="append", metavar="STUDY.json", help="a `geomint converge --json` file")
+    p.add_argument("--work-precision", action="append", metavar="WP.json",
+                   help="a `geomint work-precision --json` file: its curves and ratios")
     p.add_argument("--out", required=True, metavar="DIR")
     p.set_defaults(func=cmd_dashboard)
 
@@ -63,7 +65,9 @@ def cmd_dashboard(args) -> int:
     from suites.harness import dashboard
 
     check_writable("--out", args.out, folder=True)
-    page = dashboard.build(args.bench, args.out, args.converge or ())
+    if not args.bench and not args.work_precision:
+        raise UsageError("give at least one BENCH.json or --work-precision WP.json")
+    page = dashboard.build(args.bench, args.out, args.converge or (), args.work_precision or ())
     err.print(f"wrote {page}")
     return 0
 
