@@ -72,7 +72,7 @@ def work_precision_plot(doc: dict, path, metrics: list[str] | None = None) -> No
     method (suites/harness/work_precision.py's JSON document); the legend gives each curve's fitted slope in
     its setting with its standard error (order in h, decades per node, or the tolerance exponent)."""
     metrics = metrics or doc["metrics"]
-    fig, axes = plt.subplots(len(metrics), 2, figsize=(12, 4.2 * len(metrics)), dpi=100, squeeze=False)
+    fig, axes = plt.subplots(len(metrics), 2, figsize=(12, 4.0 * len(metrics)), dpi=100, squeeze=False)
     for row, metric in zip(axes, metrics):
         for i, curve in enumerate(doc["curves"]):
             pts = [p for p in curve["points"] if p["failure"] is None and p["metrics"].get(metric, 0) > 0]
@@ -96,9 +96,10 @@ def work_precision_plot(doc: dict, path, metrics: list[str] | None = None) -> No
             ax.set_ylabel(metric.replace("_", " "))
             ax.set_title(f"{doc['suite']} to t = {doc['t_end']:.6g}: {metric}", fontsize=9)
             ax.grid(True, which="major", alpha=0.3)
-        row[0].legend(fontsize=7)
+        handles, labels = row[0].get_legend_handles_labels()
+        row[1].legend(handles, labels, fontsize=7, loc="center left", bbox_to_anchor=(1.02, 0.5))
     fig.suptitle(f"{doc['suite']}, {doc['span']}: warm wall time (min of {doc['rounds']} interleaved rounds) and force "
                  "evaluations", fontsize=10)
     fig.tight_layout()
-    fig.savefig(Path(path))
+    fig.savefig(Path(path), bbox_inches="tight")
     plt.close(fig)

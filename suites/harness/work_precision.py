@@ -19,9 +19,9 @@ is interleaved: every point runs once (its compilation timed apart, its metrics 
 rounds run every point once each, and a point's wall time is its minimum over the rounds.
 
 Fits (suites/metrics.py, with standard errors): per curve and metric, the error against the setting
-(``fit_order`` for h and tolerances, ``fit_rate`` for nodes; every point that improves on the previous
-setting is used, no floor or ceiling) and log10 error against log10 evaluations (for an explicit
-fixed-step method of order p, -p / stages-independent).  The ratio at equal accuracy: at each decade of
+(``fit_order`` for h and tolerances, ``fit_rate`` for nodes: every point above the round-off plateau,
+FIT_FLOOR = 1e-11, that improves on the previous setting; no ceiling) and log10 error against log10
+evaluations over the points above FIT_FLOOR (-p for a fixed-step method of order p).  The ratio at equal accuracy: at each decade of
 the suite's ``error_metric`` that both reach, the wall time of the best baseline over that of the best
 geomint method, each read off its curve (the Pareto points, log-log interpolation; none past a curve's
 ends), with heyoka's alongside.
@@ -43,6 +43,7 @@ from integrators.base import IntegrationError
 from suites import metrics
 
 GEOMINT, BASELINE, PEER = "geomint", "baseline", "peer"
+FIT_FLOOR = 1e-11  # fit_order's round-off plateau: points below it stay out of the fits
 
 
 @dataclass(frozen=True)
@@ -300,18 +301,19 @@ def _setting_fit(vary: str, values, errors) -> dict:
     """Order in h (h = interval / k, so the error against 1/k), rate in nodes, slope in the tolerance."""
     values = np.asarray(values, float)
     if vary == "nodes":
-        return metrics.fit_rate(values, errors, ceiling=np.inf, floor=0.0).to_json()
+        return metrics.fit_rate(values, errors, ceiling=np.inf, floor=FIT_FLOOR).to_json()
     if vary == "h":
-        fit = metrics.fit_order(1.0 / values, errors, ceiling=np.inf, floor=0.0)
+        fit = metrics.fit_order(1.0 / values, errors, ceiling=np.inf, floor=FIT_FLOOR)
         return fit.to_json() | {"used_points": [float(1.0 / x) for x in fit.used_points], "x": "1/k"}
-    fit = metrics.fit_order(values, errors, ceiling=np.inf, floor=0.0)
+    fit = metrics.fit_order(values, errors, ceiling=np.inf, floor=FIT_FLOOR)
     return dataclasses.replace(fit, kind="tolerance").to_json()
 
 
 def _cost_fit(points: list[Point], metric: str) -> dict | None:
-    """Slope of log10 error against log10 evaluations, with its standard error (points with both)."""
+    """Slope of log10 error against log10 evaluations, with its standard error (points with both, error above
+    FIT_FLOOR)."""
     xy = [(p.evaluations, p.metrics[metric]) for p in points
-          if p.evaluations and p.metrics.get(metric) and np.isfinite(p.metrics[metric]) and p.metrics[metric] > 0]
+          if p.evaluations and p.metrics.get(metric) and np.isfinite(p.metrics[metric]) and p.metrics[metric] > FIT_FLOOR]
     if len(xy) < 2:
         return None
     x, y = np.log10(np.array(xy, float)).T
