@@ -8,8 +8,9 @@ secularly on Kepler, where every symplectic method's stays bounded.
 - :class:`DOP853`: Dormand-Prince 8(5,3) with adaptive steps (Hairer,
   Norsett & Wanner, "Solving ODEs I", Section II.10), through
   ``scipy.integrate.solve_ivp``; it is not JAX code and runs once over the
-  whole span with output at the step times.  It serves as an outside
-  reference and as the peer a user would pick instead.
+  whole span with output at the step times (a rigid body on the quaternion
+  form below).  It serves as an outside reference and as the peer a user
+  would pick instead.
 - :class:`ProjectedRK4`: RK4 on (R, Pi) with R polar-projected onto SO(3)
   after each step (the nearest rotation, U V^T of the SVD; HLW Section IV.4).
 - :class:`Diffrax`: diffrax's adaptive Dopri8 (Dormand-Prince 8(7)) or
@@ -84,8 +85,9 @@ class ProjectedRK4(RK4):
 class DOP853(ExternalIntegrator):
     """scipy's adaptive DOP853 at tolerances ``rtol``, ``atol``; output at t_k = k h.
 
-    The right-hand side is the problem's vector field jitted (a JAX call per evaluation), or
-    ``numpy_field(t, z)`` of z = (q, p) where the suite has one (the plain scipy user's code).
+    The right-hand side is the problem's vector field jitted (a JAX call per evaluation; a rigid body on
+    its quaternion form, as for :class:`Diffrax`), or ``numpy_field(t, z)`` of z = (q, p) where the suite
+    has one (the plain scipy user's code).
     """
 
     rtol: float = 1e-10
@@ -93,20 +95,15 @@ class DOP853(ExternalIntegrator):
     numpy_field: Callable | None = None
 
     order: ClassVar[int] = 8
-    problem_types: ClassVar[tuple] = (HamiltonianProblem,)
+    problem_types: ClassVar[tuple] = (HamiltonianProblem, RigidBodyProblem)
 
     def __post_init__(self):
         _check_tolerances(self)
 
     def run(self, problem, state0, h, n_steps) -> Trajectory:
-        d = problem.dim
-
-        @jax.jit
-        def field(z):
-            dq, dp = problem.vector_field(z[:d], z[d:])
-            return jnp.concatenate([dq, dp])
-
-        z0 = np.concatenate(state0)
+        flat_field = _flat_field(problem)
+        field = jax.jit(lambda z: flat_field(0.0, z, None))
+        z0 = np.asarray(_to_flat(problem, *state0))
         t0 = time.perf_counter()
         field(z0).block_until_ready()
         compile_time = time.perf_counter() - t0
@@ -119,9 +116,10 @@ class DOP853(ExternalIntegrator):
         wall = time.perf_counter() - t0
         if sol.status != 0:
             raise IntegrationError(f"DOP853 failed: {sol.message}")
-        z = sol.y.T
+        q, p = jax.vmap(lambda z: _from_flat(problem, z))(jnp.asarray(sol.y.T))
         steps = np.zeros(n_steps, dtype=np.int32)
-        return Trajectory(times, z[:, :d], z[:, d:], steps, np.zeros(n_steps), wall, compile_time, int(sol.nfev))
+        return Trajectory(times, np.asarray(q), np.asarray(p), steps, np.zeros(n_steps), wall, compile_time,
+                          int(sol.nfev))
 
 
 def _check_tolerances(method) -> None:

@@ -61,6 +61,17 @@ def test_diffrax_on_the_quaternion_form_of_the_rigid_body():
     assert summary["max_orthogonality_error"] < 1e-14  # R read from the normalized quaternion
 
 
+def test_dop853_on_the_quaternion_form_of_the_rigid_body():
+    suite = rigid_body.make()
+    rtol = 1e-10
+    method = integrators.get("dop853", rtol=rtol, atol=rtol * 1e-2)
+    traj = integrators.integrate(method, suite.problem_for(method), suite.state0, 0.5, 20)
+    _, summary = suite.metrics(traj.times, traj.q, traj.p)
+    steps = traj.evaluations / 12  # DOP853: 12 evaluations a step
+    bound = 10 * steps * (2 * rtol + rtol * 1e-2)
+    assert summary["max_body_momentum_error"] <= bound and summary["max_attitude_error"] <= bound
+
+
 def test_projected_rk4_stays_on_so3_with_rk4s_momentum():
     suite = rigid_body.make()
     plain, projected = integrators.get("rk4-so3"), integrators.get("rk4-so3-projected")

@@ -74,9 +74,8 @@ class Study:
     skip_metrics: tuple[str, ...] = ()  # summary metrics that do not depend on the method
 
 
-def _adaptive(solvers_rtols: dict, options: dict | None = None) -> tuple[Sweep, ...]:
-    return tuple(Sweep(name, "rtol", rtols, BASELINE, options=(options or {}).get(name, {}))
-                 for name, rtols in solvers_rtols.items())
+def _adaptive(solvers_rtols: dict) -> tuple[Sweep, ...]:
+    return tuple(Sweep(name, "rtol", rtols, BASELINE) for name, rtols in solvers_rtols.items())
 
 
 def _so3(t_end: float, span: str, suite: str) -> Study:
@@ -87,7 +86,8 @@ def _so3(t_end: float, span: str, suite: str) -> Study:
         Sweep("hp-lie-exp-3", "h", (2, 4, 8, 16)),
         Sweep("rk4-so3", "h", (2, 4, 8, 16), BASELINE),
         Sweep("rk4-so3-projected", "h", (2, 4, 8, 16), BASELINE),
-        *_adaptive({"dopri8": (1e-6, 1e-8, 1e-10, 1e-12), "tsit5": (1e-6, 1e-8, 1e-10, 1e-12)}),
+        *_adaptive({"dopri8": (1e-6, 1e-8, 1e-10, 1e-12), "tsit5": (1e-6, 1e-8, 1e-10, 1e-12),
+                    "dop853": (1e-6, 1e-8, 1e-10, 1e-12)}),
     ), span)
 
 
