@@ -7,7 +7,7 @@ import integrators
 from integrators import symplecticity_defect
 from suites import kepler
 
-JAX_METHODS = [name for name in KEPLER_METHODS if name != "dop853"]
+JAX_METHODS = [name for name in KEPLER_METHODS if isinstance(integrators.get(name), integrators.Integrator)]
 
 
 @pytest.mark.parametrize("name", JAX_METHODS)
