@@ -200,6 +200,8 @@ def test_ratios_at_equal_accuracy_on_synthetic_curves():
     rows = _synthetic_set()["ratios"]
     assert rows and all(r["ratio"] == pytest.approx(10.0) for r in rows)  # same curve, ten times the time
     assert all(r["geomint"] == "fast" and r["baseline"] == "slow" and r["peer"] is None for r in rows)
+    assert all(r["evaluations"]["fast"] == pytest.approx(r["evaluations"]["slow"]) for r in rows)  # same evals
+    assert all(r["wall_s"]["slow"] == pytest.approx(r["baseline_wall_s"]) for r in rows)
 
 
 def test_dashboard_draws_work_precision_sets(tmp_path, capsys):

@@ -21,10 +21,12 @@ rounds run every point once each, and a point's wall time is its minimum over th
 Fits (suites/metrics.py, with standard errors): per curve and metric, the error against the setting
 (``fit_order`` for h and tolerances, ``fit_rate`` for nodes: every point above the round-off plateau,
 FIT_FLOOR = 1e-11, that improves on the previous setting; no ceiling) and log10 error against log10
-evaluations over the points above FIT_FLOOR (-p for a fixed-step method of order p).  The ratio at equal accuracy: at each decade of
-the suite's ``error_metric`` that both reach, the wall time of the best baseline over that of the best
-geomint method, each read off its curve (the Pareto points, log-log interpolation; none past a curve's
-ends), with heyoka's alongside.
+evaluations over the points above FIT_FLOOR (-p for a fixed-step method of order p).
+
+The ratio at equal accuracy: at each decade of the suite's ``error_metric`` that both reach, the wall time
+of the best baseline over that of the best geomint method, each read off its curve (the Pareto points,
+log-log interpolation; none past a curve's ends), with heyoka's alongside; each row also holds every
+curve's wall time and evaluations at that accuracy.
 """
 
 from __future__ import annotations
@@ -324,11 +326,11 @@ def _cost_fit(points: list[Point], metric: str) -> dict | None:
 # --- equal accuracy -----------------------------------------------------------------------------------
 
 
-def wall_at(curve: dict, metric: str, target: float) -> float | None:
-    """The wall time ``curve`` needs to reach ``target`` in ``metric``: log-log interpolation between the
-    Pareto points (sorted by time, each more accurate than every faster one); None outside them."""
-    pts = sorted((p["wall_time_s"], _error(p, metric)) for p in curve["points"]
-                 if p["wall_time_s"] and _error(p, metric) is not None)
+def wall_at(curve: dict, metric: str, target: float, cost: str = "wall_time_s") -> float | None:
+    """The wall time (or other ``cost`` of its points, e.g. "evaluations") ``curve`` needs to reach ``target``
+    in ``metric``: log-log interpolation between the Pareto points (sorted by cost, each more accurate than
+    every cheaper one); None outside them."""
+    pts = sorted((p[cost], _error(p, metric)) for p in curve["points"] if p[cost] and _error(p, metric) is not None)
     front = []
     for wall, error in pts:
         if not front or error < front[-1][1]:
@@ -368,7 +370,11 @@ def equal_accuracy_ratios(curves: list[dict], metric: str) -> list[dict]:
         if ours and theirs:
             rows.append({"error": target, "geomint": ours[0], "geomint_wall_s": ours[1], "baseline": theirs[0],
                          "baseline_wall_s": theirs[1], "ratio": theirs[1] / ours[1],
-                         "peer": peer[0] if peer else None, "peer_wall_s": peer[1] if peer else None})
+                         "peer": peer[0] if peer else None, "peer_wall_s": peer[1] if peer else None,
+                         # every curve that reaches the target: its wall time and evaluations there
+                         "wall_s": {c["method"]: w for c in curves if (w := wall_at(c, metric, target)) is not None},
+                         "evaluations": {c["method"]: n for c in curves
+                                         if (n := wall_at(c, metric, target, "evaluations")) is not None}})
     return rows
 
 
