@@ -1,7 +1,7 @@
 """Speed on Kepler (pytest-benchmark): per-step cost of every method, warm; accuracy in extra_info.
 
     pytest tests/benchmarks --benchmark-enable --benchmark-json bench.json
-    pytest tests/benchmarks -m slow --benchmark-enable        # the 1000-orbit work-precision cases
+    pytest tests/benchmarks -m slow --benchmark-enable        # the Kepler work-precision set (100 orbits)
 
 Compilation is excluded: each case integrates once before timing.  After
 timing, each case checks what the accuracy tests establish for it at that
@@ -18,7 +18,7 @@ from suites.harness import work_precision
 # h at which each method resolves the e = 0.6 orbit (energy error <= 2e-2, tests/test_long_time.py)
 RESOLVING_H = {
     "stormer-verlet": 0.05, "yoshida-4": 0.1, "yoshida-6": 0.2, "kahan-li-8": 0.2,
-    "galerkin-lobatto-4-gauss-5": 0.3, "rk4": 0.05, "dop853": 0.05,
+    "galerkin-lobatto-4-gauss-5": 0.3, "rk4": 0.05, "dop853": 0.05, "dopri8": 0.05, "tsit5": 0.05,
     **{f"sprk-gauss-{s}": 0.05 * s for s in range(1, 7)},
     **{f"sprk-lobatto-{s}": 0.05 * (s - 1) for s in range(2, 6)},
     "spectral-cheb-25": 2.0, "spectral-cheb-40": 2.0, "spectral-legendre-25": 2.0, "spectral-legendre-40": 2.0,
@@ -49,19 +49,10 @@ def test_per_step_cost(benchmark, name, kepler_suite):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize(("name", "steps_per_orbit"), work_precision.GEOMINT_CASES,
-                         ids=[f"{n}-{s}" for n, s in work_precision.GEOMINT_CASES])
-def test_work_precision_geomint(benchmark, name, steps_per_orbit):
-    row = benchmark.pedantic(work_precision.run_geomint, args=(name, steps_per_orbit, 1000, 1), rounds=1,
+def test_work_precision_set(benchmark):
+    """The Kepler set of docs/work_precision.md (suites/harness/work_precision.py), its ratios in extra_info."""
+    doc = benchmark.pedantic(work_precision.work_precision, args=(work_precision.study("kepler"), 1), rounds=1,
                              iterations=1)
-    benchmark.extra_info.update(vars(row))
-    assert row.final_error < 1e-4
-
-
-@pytest.mark.slow
-@pytest.mark.parametrize("numpy_rhs", [False, True], ids=["jax-rhs", "numpy-rhs"])
-@pytest.mark.parametrize("rtol", work_precision.DOP853_RTOLS)
-def test_work_precision_dop853(benchmark, rtol, numpy_rhs):
-    row = benchmark.pedantic(work_precision.run_dop853, args=(rtol, 1000, numpy_rhs), rounds=1, iterations=1)
-    benchmark.extra_info.update(vars(row))
-    assert row.final_error < 0.1  # still on the orbit (size ~1.6) after 1000 periods
+    benchmark.extra_info.update({"suite": "kepler", "ratios": doc["ratios"]})
+    kahan = next(c for c in doc["curves"] if c["method"] == "kahan-li-8")
+    assert all(p["failure"] is None and p["metrics"]["final_position_error"] < 1e-4 for p in kahan["points"])
