@@ -101,16 +101,20 @@ class DOP853(ExternalIntegrator):
         _check_tolerances(self)
 
     def run(self, problem, state0, h, n_steps) -> Trajectory:
-        flat_field = _flat_field(problem)
-        field = jax.jit(lambda z: flat_field(0.0, z, None))
         z0 = np.asarray(_to_flat(problem, *state0))
-        t0 = time.perf_counter()
-        field(z0).block_until_ready()
-        compile_time = time.perf_counter() - t0
+        rhs, compile_time = self.numpy_field, 0.0
+        if rhs is None:
+            flat_field = _flat_field(problem)
+            field = jax.jit(lambda z: flat_field(0.0, z, None))
+            t0 = time.perf_counter()
+            field(z0).block_until_ready()
+            compile_time = time.perf_counter() - t0
+
+            def rhs(t, z):
+                return np.asarray(field(z))
 
         times = h * np.arange(n_steps + 1)
         t0 = time.perf_counter()
-        rhs = self.numpy_field or (lambda t, z: np.asarray(field(z)))
         sol = solve_ivp(rhs, (0.0, times[-1]), z0, method="DOP853",
                         t_eval=times, rtol=self.rtol, atol=self.atol)
         wall = time.perf_counter() - t0
@@ -210,6 +214,11 @@ def _flat_field(problem):
 
 
 _DIFFRAX_COMPILED: dict = {}  # (method, problem, n_steps) -> the compiled solve (run time apart from compile time)
+
+
+def clear_diffrax() -> None:
+    """Drop the compiled diffrax solves (integrate.clear_compiled calls it)."""
+    _DIFFRAX_COMPILED.clear()
 
 
 def _diffrax_solve(method: Diffrax, problem, n_steps: int):

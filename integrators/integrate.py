@@ -23,6 +23,7 @@ from jax import lax
 
 from integrators import so3
 from integrators.base import ConvergenceError, ExternalIntegrator, Integrator, NonFiniteStateError, Trajectory
+from integrators.baselines import clear_diffrax
 from integrators.problems import RigidBodyProblem
 
 __all__ = [
@@ -138,6 +139,7 @@ def clear_compiled() -> None:
     memory maps, and a process that compiles more than ~60 large ones (a sweep over node
     counts) reaches the kernel's vm.max_map_count and aborts in LLVM."""
     _compiled.clear()
+    clear_diffrax()
     jax.clear_caches()
 
 
