@@ -20,6 +20,7 @@ import numpy as np
 import pytest
 
 import integrators
+import suites
 from integrators import HamiltonianProblem
 from integrators.base import MissingExtra
 from suites import kepler, rigid_body
@@ -216,3 +217,17 @@ def test_dashboard_draws_work_precision_sets(tmp_path, capsys):
     assert cli.main(["dashboard", "--out", str(tmp_path / "site2"), "--work-precision", str(path)]) == 0
     assert cli.main(["dashboard", "--out", str(tmp_path / "site3")]) == 2
     assert "give at least one" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("suite", ["rigid_body", "pendulum3d_regular"])
+def test_heyoka_on_the_quaternion_form_within_its_tolerance(suite):
+    """heyoka's Taylor steps on (q, Pi): the same bound as the adaptive RK (module docstring), |z| <= 2 + |Pi|."""
+    pytest.importorskip("heyoka")
+    study = wp.study(suite, ["heyoka"], quick=True)
+    (curve,) = wp.work_precision(study, rounds=1)["curves"]
+    s = suites.spec(suite).build()
+    scale = 2 + np.linalg.norm(s.state0[1])
+    for p in curve["points"]:
+        error = max(p["metrics"]["max_attitude_error"], p["metrics"].get("max_body_momentum_error", 0.0))
+        assert error <= 10 * p["steps"] * p["setting"] * scale
+        assert p["metrics"]["max_orthogonality_error"] < 1e-14

@@ -125,11 +125,18 @@ def run_rebound(method: str, h: float | None, years: float) -> Row:
                _truth_error(at_near, model_truth(t_at)))
 
 
-def heyoka_equations(suite_name: str):
-    """heyoka's expression of a vector-space suite's equations, in z = (q, p) for Kepler and per body
-    (x, y, z, vx, vy, vz) for the outer solar system (heyoka.model.nbody, G = 1)."""
+HEYOKA_SUITES = ("kepler", "solar_outer", "rigid_body", "pendulum3d_regular")
+
+
+def heyoka_equations(suite_name: str, params: dict | None = None):
+    """heyoka's expression of a suite's equations (``params``: the built suite's): in z = (q, p) for Kepler,
+    per body (x, y, z, vx, vy, vz) for the outer solar system (heyoka.model.nbody, G = 1), and on the
+    quaternion form (w, x, y, z, Pi) for the rigid body and the 3D pendulum: q' = q (0, Omega) / 2,
+    Pi' = Pi x Omega + m g rho x R^T e3, Omega = J^-1 Pi, J = diag(I1, I2, I3) (the pendulum reference's
+    form, suites/pendulum3d.py)."""
     import heyoka as hy
 
+    params = params or {}
     if suite_name == "kepler":
         x, y, vx, vy = hy.make_vars("x", "y", "vx", "vy")
         r3 = (x * x + y * y) ** 1.5
@@ -137,7 +144,17 @@ def heyoka_equations(suite_name: str):
     if suite_name == "solar_outer":
         system = solar_system.n_body_model("outer")
         return hy.model.nbody(len(system.gm), masses=[float(m) for m in system.gm], Gconst=1.0)
-    raise ValueError(f"no heyoka equations for suite {suite_name!r} (kepler, solar_outer)")
+    if suite_name in ("rigid_body", "pendulum3d_regular"):
+        w, x, y, z, p1, p2, p3 = hy.make_vars("w", "x", "y", "z", "p1", "p2", "p3")
+        o1, o2, o3 = p1 / params["I1"], p2 / params["I2"], p3 / params["I3"]
+        mg = params.get("mg", 0.0)
+        r1, r2, r3 = (mg * params.get(f"rho{i}", 0.0) for i in (1, 2, 3))
+        d1, d2, d3 = 2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)  # R^T e3
+        return [(w, -(x * o1 + y * o2 + z * o3) / 2), (x, (w * o1 + y * o3 - z * o2) / 2),
+                (y, (w * o2 - x * o3 + z * o1) / 2), (z, (w * o3 + x * o2 - y * o1) / 2),
+                (p1, p2 * o3 - p3 * o2 + r2 * d3 - r3 * d2), (p2, p3 * o1 - p1 * o3 + r3 * d1 - r1 * d3),
+                (p3, p1 * o2 - p2 * o1 + r1 * d2 - r2 * d1)]
+    raise ValueError(f"no heyoka equations for suite {suite_name!r} ({', '.join(HEYOKA_SUITES)})")
 
 
 def run_heyoka(years: float, tol: float = 1e-15) -> Row:
@@ -186,5 +203,5 @@ def rows_json(rows: list[Row]) -> dict:
     return {"schema": "geomint.peers/1", "suite": "solar_outer", "rows": [asdict(r) for r in rows]}
 
 
-__all__ = ["GEOMINT", "REBOUND", "Row", "heyoka_available", "heyoka_equations", "implicit", "model_truth", "peer_table", "rebound_available",
+__all__ = ["GEOMINT", "HEYOKA_SUITES", "REBOUND", "Row", "heyoka_available", "heyoka_equations", "implicit", "model_truth", "peer_table", "rebound_available",
            "rows_json", "run_geomint", "run_heyoka", "run_rebound"]

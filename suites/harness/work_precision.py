@@ -10,7 +10,8 @@ every method is compared there.  Each :class:`Sweep` varies one method's setting
 - ``rtol``: adaptive methods (diffrax's dopri8/tsit5, scipy's dop853), atol = rtol / 100, output at
   the comparison times (the first step is the interval);
 - ``nodes``: a spectral family ``<family>-<n>`` at a fixed k;
-- ``tol``: heyoka's Taylor integrator (peers.heyoka_equations), output by ``propagate_grid``.
+- ``tol``: heyoka's Taylor integrator (peers.heyoka_equations; the SO(3) suites on their quaternion form),
+  output by ``propagate_grid``.
 
 Every point reports every summary metric the suite defines (at the comparison times) and its cost twice:
 the warm wall time and the force (or gradient) evaluations of the run (``Trajectory.evaluations``;
@@ -37,10 +38,12 @@ import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
+import jax
 import numpy as np
 
 import integrators
 import suites
+from integrators import so3
 from integrators.base import IntegrationError
 from suites import metrics
 
@@ -90,6 +93,7 @@ def _so3(t_end: float, span: str, suite: str) -> Study:
         Sweep("rk4-so3-projected", "h", (2, 4, 8, 16), BASELINE),
         *_adaptive({"dopri8": (1e-6, 1e-8, 1e-10, 1e-12), "tsit5": (1e-6, 1e-8, 1e-10, 1e-12),
                     "dop853": (1e-6, 1e-8, 1e-10, 1e-12)}),
+        Sweep("heyoka", "tol", (1e-8, 1e-10, 1e-12, 1e-15), PEER, label="heyoka taylor"),
     ), span)
 
 
@@ -185,6 +189,12 @@ def _heyoka_runner(suite, tol: float, times):
         def to_state(z):
             x = z.reshape(len(z), n, 6)
             return x[..., :3].reshape(len(z), -1), (gm[:, None] * x[..., 3:]).reshape(len(z), -1)
+    elif q0.shape == (3, 3):  # the quaternion form (w, x, y, z, Pi); R from q / |q|
+        z0 = np.concatenate([np.asarray(so3.matrix_to_quat(q0)), p0])
+
+        def to_state(z):
+            quats = z[:, :4] / np.linalg.norm(z[:, :4], axis=1, keepdims=True)
+            return np.asarray(jax.vmap(so3.quat_to_matrix)(quats)), z[:, 4:]
     else:
         z0, d = np.concatenate([q0, p0]), len(q0)
 
@@ -192,7 +202,7 @@ def _heyoka_runner(suite, tol: float, times):
             return z[:, :d], z[:, d:]
 
     t0 = time.perf_counter()
-    ta = hy.taylor_adaptive(peers.heyoka_equations(suite.name), z0.copy(), tol=tol, compact_mode=True)
+    ta = hy.taylor_adaptive(peers.heyoka_equations(suite.name, suite.params), z0.copy(), tol=tol, compact_mode=True)
     compile_time = time.perf_counter() - t0
 
     def run():
