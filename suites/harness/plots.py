@@ -98,8 +98,9 @@ def work_precision_plot(doc: dict, path, metrics: list[str] | None = None) -> No
             ax.grid(True, which="major", alpha=0.3)
         handles, labels = row[0].get_legend_handles_labels()
         row[1].legend(handles, labels, fontsize=7, loc="center left", bbox_to_anchor=(1.02, 0.5))
-    fig.suptitle(f"{doc['suite']}, {doc['span']}: warm wall time (min of {doc['rounds']} interleaved rounds) and force "
-                 "evaluations", fontsize=10)
     fig.tight_layout()
+    # above the axes (tight_layout leaves no room for it); the tight bounding box keeps it in the picture
+    fig.suptitle(f"{doc['suite']}, {doc['span']}: warm wall time (min of {doc['rounds']} interleaved rounds) and force "
+                 "evaluations", fontsize=10, y=1 + 0.3 / fig.get_figheight())
     fig.savefig(Path(path), bbox_inches="tight")
     plt.close(fig)
