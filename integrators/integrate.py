@@ -23,6 +23,7 @@ from jax import lax
 
 from integrators import so3
 from integrators.base import ConvergenceError, ExternalIntegrator, Integrator, NonFiniteStateError, Trajectory
+from integrators.baselines import clear_diffrax
 from integrators.problems import RigidBodyProblem
 
 __all__ = [
@@ -138,6 +139,7 @@ def clear_compiled() -> None:
     memory maps, and a process that compiles more than ~60 large ones (a sweep over node
     counts) reaches the kernel's vm.max_map_count and aborts in LLVM."""
     _compiled.clear()
+    clear_diffrax()
     jax.clear_caches()
 
 
@@ -240,9 +242,9 @@ def integrate(method, problem, state0, h, n_steps, *, segment_steps: int | None 
         ps.append(p)
         infos.append(info)
         done += length
-    return Trajectory(times, np.concatenate(qs), np.concatenate(ps),
-                      np.concatenate([i.iterations for i in infos]), np.concatenate([i.residual for i in infos]),
-                      wall, compile_time)
+    iterations = np.concatenate([i.iterations for i in infos])
+    return Trajectory(times, np.concatenate(qs), np.concatenate(ps), iterations,
+                      np.concatenate([i.residual for i in infos]), wall, compile_time, method.evaluations(iterations))
 
 
 def _first_non_finite(q, p) -> int | None:

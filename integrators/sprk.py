@@ -64,6 +64,11 @@ class SPRK(ImplicitIntegrator):
     def order(self) -> int:
         return self.tableau.order
 
+    def evaluations(self, iterations):
+        """s stages per residual evaluation (iterations + 1 a step), and the first step's start f(q0, p0)
+        (later steps start from the last one's slopes)."""
+        return int(np.sum(self.tableau.B.shape[0] * (np.asarray(iterations) + 1)) + 1)
+
     def newton_system(self, problem, q, p, h):
         """The stage equations in the slopes Y = (K, L), shape (2, s, d), and their Jacobian.
 
@@ -141,6 +146,10 @@ class VerletComposition(Integrator):
     @property
     def order(self) -> int:
         return self.coefficients.order
+
+    def evaluations(self, iterations):
+        """One dH/dq a kick: len(gamma) + 1 a step (the last kick is not merged with the next step's first)."""
+        return (len(self.coefficients.gamma) + 1) * len(iterations)
 
     def step(self, problem, carry, h):
         q, p = carry.state

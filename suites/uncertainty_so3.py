@@ -48,8 +48,9 @@ import numpy as np
 
 import integrators
 from integrators import RigidBodyProblem, so3
+from integrators.base import require
 from suites import rigid_body
-from suites.base import EnsembleSuite, Frame, HStudy, Param, SuiteSpec, load_reference, require
+from suites.base import EnsembleSuite, Frame, HStudy, Param, SuiteSpec, load_reference
 from suites.uncertainty import matrix_fisher, so3_harmonic, sphere
 
 METHODS = ("pullback", "montecarlo")

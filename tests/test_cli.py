@@ -61,7 +61,7 @@ def test_run_writes_the_documented_json(capsys, tmp_path):
 
 def test_run_reports_a_failed_solve_as_a_row(capsys, tmp_path):
     path = tmp_path / "run.json"
-    code, out, _ = _run(capsys, "run", "kepler", "--integrator", "galerkin-lobatto-4-gauss-5", "--json", str(path))
+    code, out, _ = _run(capsys, "run", "kepler", "--integrator", "galerkin-lobatto-3-gauss-4", "--json", str(path))
     assert code == 1 and "failed" in out  # a method failed: exit code 1 (its row says why)
     (row,) = json.loads(path.read_text())["results"]
     assert "did not converge" in row["error"] and row["metrics"] == {}
@@ -75,7 +75,7 @@ def test_converge_nodes_json_and_plot(capsys, tmp_path):
     data = json.loads(path.read_text())
     assert data["vary"] == "nodes" and data["integrator"] == "spectral-legendre"
     assert [p["nodes"] for p in data["points"]] == list(range(20, 25))
-    assert set(data["fit"]) == {"kind", "value", "r2", "expected", "used_points"}
+    assert set(data["fit"]) == {"kind", "value", "stderr", "r2", "expected", "used_points"}
     assert data["fit"]["kind"] == "rate" and data["predicted_rho"] == pytest.approx(1.3422, abs=1e-4)
     assert plot.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
@@ -142,14 +142,14 @@ def test_results_fit_100_columns_and_show_the_failure(capsys, fmt):
     """Piped (as here) the tables fit 100 columns with every name and number whole; a failed row says where and
     with which residual; markdown is one table; CSV is one row per run."""
     code, out, _ = _run(capsys, "run", "kepler", "--no-log", "--steps", "20", "--format", fmt, "--integrator",
-                        "galerkin-lobatto-4-gauss-5", "--integrator", "spectral-legendre-25", "--integrator", "rk4")
-    assert code == 1  # galerkin-lobatto-4-gauss-5 fails at h = 2
+                        "galerkin-lobatto-3-gauss-4", "--integrator", "spectral-legendre-25", "--integrator", "rk4")
+    assert code == 1  # galerkin-lobatto-3-gauss-4 fails at h = 2 (no root near the first guess)
     if fmt == "csv":
         rows = list(csv.DictReader(io.StringIO(out)))
-        assert [r["integrator"] for r in rows] == ["galerkin-lobatto-4-gauss-5", "spectral-legendre-25", "rk4"]
+        assert [r["integrator"] for r in rows] == ["galerkin-lobatto-3-gauss-4", "spectral-legendre-25", "rk4"]
         assert rows[0]["error"].startswith("Newton did not converge at step") and float(rows[1]["final_position_error"])
         return
-    assert re.search(r"galerkin-lobatto-4-gauss-5[:| ]+failed: Newton did not converge at step \d+ \(t = [\d.]+\): "
+    assert re.search(r"galerkin-lobatto-3-gauss-4[:| ]+failed: Newton did not converge at step \d+ \(t = [\d.]+\): "
                      r"residual [\d.e+-]+ after 30 iterations", " ".join(out.split())), out
     if fmt == "table":
         assert max(len(line) for line in out.splitlines() if not line.startswith("log:")) <= 100 and "…" not in out

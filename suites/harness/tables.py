@@ -6,8 +6,6 @@ from __future__ import annotations
 import csv
 from pathlib import Path
 
-from suites.base import require
-
 
 class Tabular:
     """A mixin: ``rows()`` (a list of dicts of scalars) as a data frame, a CSV file or a Parquet file."""
@@ -16,6 +14,8 @@ class Tabular:
         raise NotImplementedError
 
     def to_pandas(self):
+        from integrators.base import require  # here: the CLI reads logs without importing JAX
+
         require("tables", "pandas", what="to_pandas()")
         import pandas
 
@@ -36,6 +36,8 @@ class Tabular:
         return path
 
     def to_parquet(self, path) -> Path:
+        from integrators.base import require
+
         require("tables", "pyarrow", what="to_parquet()")
         path = Path(path)
         path.parent.mkdir(parents=True, exist_ok=True)

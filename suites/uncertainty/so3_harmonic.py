@@ -34,7 +34,7 @@ from importlib import import_module
 
 import numpy as np
 
-from suites.base import require
+from integrators.base import require
 
 
 def _library(name: str):

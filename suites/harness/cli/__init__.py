@@ -5,12 +5,12 @@
     geomint converge SUITE --integrator NAME --vary {h,nodes} [--nodes A:B] [--h0 H] [--halvings K]
                      [--param K=V ...] [--json PATH] [--plot PATH]
         (run and converge also take --log DIR, --no-log, --log-every K)
-    geomint work-precision [--orbits N] [--json PATH]
+    geomint work-precision SUITE [--integrator NAME ...] [--quick] [--rounds R] [--plot PATH] [--json PATH]
     geomint peers [--years Y] [--json PATH]
     geomint liouville [--integrator NAME] [--samples 1e3,1e4,...] [--plot PATH] [--json PATH]
     geomint so3-levels [--json PATH]
     geomint bench [--quick] [--json PATH]
-    geomint dashboard BENCH.json [...] [--converge STUDY.json ...] --out DIR
+    geomint dashboard [BENCH.json ...] [--converge STUDY.json ...] [--work-precision WP.json ...] --out DIR
     geomint export-gab BENCH.json -o OUT.json
     geomint gate BASE.json NEW.json [--time-tolerance 10%] [--accuracy-tolerance 2x]
     geomint inspect LOG.mcap [--json]
@@ -30,7 +30,7 @@ import argparse
 import os
 import sys
 
-from suites.base import MissingExtra, ReferenceDataError
+from suites.base import ReferenceDataError
 from suites.harness.cli import benchmarks, listing, logs, runs, studies
 from suites.harness.cli.common import UsageError, enable_compile_cache, err
 from suites.harness.log_mcap import Interrupted, LogError
@@ -57,7 +57,7 @@ def main(argv=None) -> int:
     except BrokenPipeError:  # the reader stopped early (| head): say nothing more
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 141
-    except (UsageError, ValueError, TypeError, LogError, MissingExtra, ReferenceDataError) as exc:
+    except (UsageError, ValueError, TypeError, LogError, ReferenceDataError, *_missing_extra()) as exc:
         print(f"geomint: {exc}", file=sys.stderr)  # one line, unwrapped
         return 2
     except Interrupted as exc:
@@ -66,6 +66,13 @@ def main(argv=None) -> int:
     except KeyboardInterrupt:
         err.print("interrupted")
         return 130
+
+
+def _missing_extra() -> tuple:
+    """integrators.base.MissingExtra where that module is loaded (only it raises one): importing it here
+    would import JAX, which `geomint --help` and `geomint list` do without."""
+    base = sys.modules.get("integrators.base")
+    return (base.MissingExtra,) if base else ()
 
 
 if __name__ == "__main__":
