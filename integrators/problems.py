@@ -25,7 +25,7 @@ import numpy as np
 from integrators import so3
 from integrators.newton import newton_solve
 
-__all__ = ["HamiltonianProblem", "LagrangianProblem", "RigidBodyProblem"]
+__all__ = ["HamiltonianProblem", "LagrangianProblem", "NBodyProblem", "RigidBodyProblem"]
 
 
 def _as_invariants(invariants) -> tuple[tuple[str, Callable], ...]:
@@ -85,6 +85,30 @@ class HamiltonianProblem:
     def vector_field(self, q, p):
         """(q', p') = (dH/dp, -dH/dq)."""
         return self.dH_dp(q, p), -self.dH_dq(q, p)
+
+
+@dataclass(frozen=True)
+class NBodyProblem(HamiltonianProblem):
+    """A separable Hamiltonian of N point masses under Newtonian gravity (G = 1), with the masses declared.
+
+    q and p = m v are (3N,) (body k in entries 3k..3k+2), body 0 the dominant one;
+    H = sum |p_k|^2 / (2 m_k) - sum_{k<l} m_k m_l / |q_k - q_l| with m_k = ``gm[k]``.  Methods that split
+    H into Kepler motion and interactions (integrators/splitting.py) need the masses themselves; every
+    other method sees a :class:`HamiltonianProblem`.
+    """
+
+    gm: tuple[float, ...] = ()
+
+    def __post_init__(self):
+        super().__post_init__()
+        gm = tuple(float(m) for m in self.gm)
+        if 3 * len(gm) != self.dim or len(gm) < 2:
+            raise ValueError(f"`gm` must give one mass per body (dim / 3 = {self.dim / 3:g}, at least 2), got {len(gm)}.")
+        if not all(np.isfinite(m) and m > 0 for m in gm):
+            raise ValueError(f"`gm` must be positive and finite, got {gm}.")
+        if not self.separable:
+            raise ValueError("an N-body Hamiltonian is separable: pass `separable=True`.")
+        object.__setattr__(self, "gm", gm)
 
 
 @dataclass(frozen=True)

@@ -29,6 +29,7 @@ from integrators.baselines import DOP853, RK4
 from integrators.galerkin import CONTROLS, QUADRATURES, GalerkinVI
 from integrators.hp_collocation import HPCollocation, HPLieCollocation, HPPositive
 from integrators.lie_group import LGVI, CayleyMap, ExpMap, SpectralLieVI
+from integrators.splitting import SplittingMethod
 from integrators.sprk import SPRK, VerletComposition
 
 __all__ = ["FAMILIES", "PLUGINS", "REGISTRY", "Family", "describe", "family_of", "get", "load_plugins", "names",
@@ -78,6 +79,11 @@ FAMILIES: dict[str, Family] = {
                "points: the spectral VI with n = s + 1"),
         Family("hp-lie-exp", lambda s, **o: HPLieCollocation(ExpMap(), s, **o), (1, 2, 3), True,
                "HP collocation on SO(3) in the exp chart, s Gauss nodes and points, order 2s"),
+        # Wisdom-Holman-type splittings of N-body problems (integrators/splitting.py)
+        Family("whc", lambda n, **o: SplittingMethod(tableaus.wisdom_holman_corrected(n), **o), (3, 5, 7, 11, 17),
+               False, "Wisdom-Holman in Jacobi coordinates with the symplectic corrector of order n"),
+        Family("saba", lambda n, **o: SplittingMethod(tableaus.saba(n), **o), (1, 2, 3, 4), False,
+               "Laskar-Robutel SABA_n in Jacobi coordinates: n kicks at the Gauss nodes, O(eps h^2n + eps^2 h^2)"),
         Family("hp-lie-cayley", lambda s, **o: HPLieCollocation(CayleyMap(), s, **o), (1, 2, 3), True,
                "HP collocation on SO(3) in the Cayley chart, s Gauss nodes and points, order 2s"),
     ]
@@ -88,6 +94,9 @@ REGISTRY: dict[str, Callable] = {
     "yoshida-4": lambda **o: VerletComposition(tableaus.yoshida4(), **o),
     "yoshida-6": lambda **o: VerletComposition(tableaus.yoshida6(), **o),
     "kahan-li-8": lambda **o: VerletComposition(tableaus.kahan_li8(), **o),
+    "wh": lambda **o: SplittingMethod(tableaus.wisdom_holman(), **o),
+    "wh-dh": lambda **o: SplittingMethod(tableaus.wisdom_holman_dh(), "democratic_heliocentric", **o),
+    "saba-10-6-4": lambda **o: SplittingMethod(tableaus.saba_10_6_4(), **o),
     "galerkin-lobatto-4-gauss-5": lambda **o: GalerkinVI(4, "lobatto", "gauss", 5, **o),
     "lgvi-exp": lambda **o: LGVI(ExpMap(), **o),
     "lgvi-cayley": lambda **o: LGVI(CayleyMap(), **o),

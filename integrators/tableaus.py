@@ -38,12 +38,21 @@ from .nodes import gauss_legendre, gauss_lobatto, interpolation_matrix, to_unit_
 __all__ = [
     "Composition",
     "PartitionedTableau",
+    "Splitting",
+    "alternating",
+    "composition_splitting",
     "gauss_legendre_tableau",
     "kahan_li8",
     "lobatto_iiia_iiib",
+    "inverse_stages",
     "order_condition_residual",
+    "saba",
+    "saba_10_6_4",
     "stormer_verlet",
     "verlet_composition",
+    "wisdom_holman",
+    "wisdom_holman_corrected",
+    "wisdom_holman_dh",
     "yoshida4",
     "yoshida6",
 ]
@@ -512,3 +521,221 @@ def kahan_li8() -> Composition:
         -0.60550853383003451169892108,
     )
     return Composition(name="kahan-li-8", gamma=_palindrome(half), order=8)
+
+
+# ---------------------------------------------------------------------------
+# Splittings into named sub-flows
+# ---------------------------------------------------------------------------
+
+
+Stage = tuple[str, float]
+
+
+def _stages(stages, name: str) -> tuple[Stage, ...]:
+    try:
+        out = tuple((str(flow), float(c)) for flow, c in stages)
+    except (TypeError, ValueError):
+        raise ValueError(f"`{name}` must be a sequence of (flow name, coefficient) pairs, got {stages!r}.") from None
+    if not all(np.isfinite(c) for _, c in out):
+        raise ValueError(f"`{name}` must have finite coefficients, got {stages!r}.")
+    return out
+
+
+def _merged(stages) -> tuple[Stage, ...]:
+    """Consecutive stages of one flow merged into one (phi_a o phi_b = phi_{a+b} for a flow)."""
+    out: list[Stage] = []
+    for flow, c in stages:
+        if out and out[-1][0] == flow:
+            out[-1] = (flow, out[-1][1] + c)
+        else:
+            out.append((flow, c))
+    return tuple(out)
+
+
+def inverse_stages(stages) -> tuple[Stage, ...]:
+    """The stages of the inverse map: (phi^m_{c_m} o ... o phi^1_{c_1})^-1 = phi^1_{-c_1} o ... o phi^m_{-c_m}."""
+    return tuple((flow, -c) for flow, c in reversed(stages))
+
+
+@dataclass(frozen=True)
+class Splitting:
+    """Psi_h = phi^{f_m}_{c_m h} o ... o phi^{f_1}_{c_1 h}: exact flows of named parts of H, in order.
+
+    ``stages`` is the sequence ((f_1, c_1), ..., (f_m, c_m)), applied first to last; the flow names are
+    those of the coordinates the method runs in (integrators/splitting.py: ``kinetic``/``potential`` for
+    H = T(p) + V(q), ``kepler``/``interaction`` in Jacobi coordinates, ``kepler``/``interaction``/``jump``
+    in democratic heliocentric ones).  ``corrector`` (optional, for WH with symplectic correctors) is the
+    stages of the map C taking the kernel's variables to the physical ones: the method is
+    C o Psi_h o C^-1 (Wisdom, Holman & Touma 1996); C^-1 is :func:`inverse_stages`.
+
+    ``orders`` are the exponents of h in the error per power of the small parameter eps (the mass ratio
+    for planetary splittings): (10, 6, 4) means O(eps h^10 + eps^2 h^6 + eps^3 h^4); a composition of
+    kinetic and potential flows has one entry, its order.  ``order``, the order in h, is the smallest.
+
+    Construction merges consecutive stages of one flow and checks, raising ValueError otherwise, that
+    each flow's coefficients sum to 1 (consistency, to 1e-14 relative to their absolute sum) and the
+    corrector's to 0 (C is near the identity).
+    """
+
+    name: str
+    stages: tuple[Stage, ...]
+    orders: tuple[int, ...]
+    corrector: tuple[Stage, ...] = ()
+
+    def __post_init__(self):
+        if not isinstance(self.name, str) or not self.name:
+            raise ValueError(f"`name` must be a non-empty string, got {self.name!r}.")
+        label = f"Splitting {self.name!r}"
+        set_ = functools.partial(object.__setattr__, self)
+        set_("stages", _merged(_stages(self.stages, "stages")))
+        set_("corrector", _merged(_stages(self.corrector, "corrector")))
+        set_("orders", tuple(_check_int(k, "orders", 1) for k in self.orders))
+        if not self.stages or not self.orders:
+            raise ValueError(f"{label}: `stages` and `orders` must be non-empty.")
+        for what, stages, target in (("stages", self.stages, 1.0), ("corrector", self.corrector, 0.0)):
+            for flow in {f for f, _ in stages}:
+                c = np.array([c for f, c in stages if f == flow])
+                dev = abs(c.sum() - target) / max(1.0, np.abs(c).sum())
+                if dev > _TOL:
+                    raise ValueError(f"{label}: the `{what}` coefficients of flow {flow!r} must sum to {target:g} "
+                                     f"(off by {dev:.3g}).")
+
+    @property
+    def order(self) -> int:
+        return min(self.orders)
+
+    @property
+    def flows(self) -> frozenset[str]:
+        return frozenset(f for f, _ in self.stages + self.corrector)
+
+
+def alternating(first: str, second: str, a, b) -> tuple[Stage, ...]:
+    """(first a_1, second b_1, first a_2, ..., second b_m, first a_{m+1}): the ABA pattern."""
+    a, b = tuple(a), tuple(b)
+    if len(a) != len(b) + 1:
+        raise ValueError(f"an ABA splitting has one more `a` than `b` coefficient, got {len(a)} and {len(b)}.")
+    out = [(first, a[0])]
+    for bi, ai in zip(b, a[1:]):
+        out += [(second, bi), (first, ai)]
+    return tuple(out)
+
+
+def composition_splitting(composition: Composition) -> Splitting:
+    """A Stormer-Verlet composition as kick-drift stages: the same map as ``VerletComposition``."""
+    g = np.array(composition.gamma)
+    kappa = np.concatenate([[g[0] / 2], (g[:-1] + g[1:]) / 2, [g[-1] / 2]])
+    return Splitting(composition.name, alternating("potential", "kinetic", kappa, g), (composition.order,))
+
+
+@functools.cache
+def wisdom_holman() -> Splitting:
+    """Wisdom-Holman: Kepler drift h/2, interaction kick h, Kepler drift h/2; error O(eps h^2).
+
+    J. Wisdom, M. Holman, "Symplectic maps for the n-body problem", Astron. J. 102 (1991) 1528-1538.
+    """
+    return Splitting("wh", alternating("kepler", "interaction", (0.5, 0.5), (1.0,)), (2,))
+
+
+@functools.cache
+def wisdom_holman_dh() -> Splitting:
+    """WH in democratic heliocentric coordinates: jump h/2, interaction h/2, Kepler h, interaction h/2,
+    jump h/2 (the three parts' flows in a symmetric sequence); error O(eps h^2).
+
+    M. J. Duncan, H. F. Levison, M. H. Lee, Astron. J. 116 (1998) 2067-2077.
+    """
+    stages = (("jump", 0.5), ("interaction", 0.5), ("kepler", 1.0), ("interaction", 0.5), ("jump", 0.5))
+    return Splitting("wh-dh", stages, (2,))
+
+
+# Wisdom, Holman & Touma (1996), Sect. 6 (orders 3-7), Wisdom (2006, orders 11 and 17 as REBOUND names them):
+# a_k = k alpha with alpha = sqrt(7/40), and the b_{n,k}, n the corrector's order, as printed in REBOUND's
+# src/integrator_whfast.c (Rein & Tamayo 2015, Rein, Tamayo & Brown 2019), which tabulates them to 50 digits.
+# Each entry lists the first half of C as (signed k, b): Z(k alpha h, b h); the second half is the mirror
+# Z(-k alpha h, -b h) in reverse order.  Order 3 starts with +a_1 where the others start with -a_m: that is
+# how REBOUND applies it, and the sign matters (the first-order generator of C flips with it; with -a_1
+# the 3rd-order corrector measured a larger energy error than none on the outer solar system).
+_CORRECTOR_ALPHA = float(np.sqrt(7.0 / 40.0))
+_CORRECTOR = {
+    3: ((1, -0.024900596027799867499350357910273437184309981229127),),
+    5: ((-2, -0.0083001986759332891664501193034244790614366604097090),
+        (-1, 0.041500993379666445832250596517122395307183302048545)),
+    7: ((-3, 0.0024926811426922105779030593952776964450539008582219),
+        (-2, -0.018270923246702131478062356884535264841652263842597),
+        (-1, 0.053964399093127498721765893493510877532452806339655)),
+    11: ((-5, 0.00020361579647854651301632818774633716473696537436847),
+         (-4, -0.0023487215292295354188307328851055489876255097419754),
+         (-3, 0.012309078592019946317544564763237909911330686448336),
+         (-2, -0.038121613681288650508647613260247372125243616270670),
+         (-1, 0.072593394748842738674253180742744961827622366521517)),
+    17: ((-8, -0.0000043347415473373580190650223498124944896789841432241),
+         (-7, 0.000076436355227935738363241846979413475106795392377415),
+         (-6, -0.00063599983075817658983166881625078545864140848560259),
+         (-5, 0.0033132577069380655655490196833451994080066801611459),
+         (-4, -0.012071760822342291062449751726959664253913904872527),
+         (-3, 0.032422198864713580293681523029577130832258806467604),
+         (-2, -0.065192863576377893658290760803725762027864651086787),
+         (-1, 0.093056103771425958591541059067553547100903397724386)),
+}
+
+
+def _corrector_z(a: float, b: float) -> tuple[Stage, ...]:
+    """Z(a, b) = X(-a, b) o X(a, -b) with X(a, b) = K(a) I(b) K(-a) (Kepler drift a, interaction kick b,
+    Kepler drift -a; WHT96 Sect. 6): as stages, Kepler a, interaction -b, Kepler -2a, interaction b, Kepler a."""
+    return (("kepler", a), ("interaction", -b), ("kepler", -2 * a), ("interaction", b), ("kepler", a))
+
+
+@functools.cache
+def wisdom_holman_corrected(n: int) -> Splitting:
+    """Wisdom-Holman with the symplectic corrector of order n in {3, 5, 7, 11, 17}.
+
+    The kernel is WH; the output map C (stages ``corrector``) removes the eps h^k error terms for k < n
+    from what is observed, leaving O(eps h^n + eps^2 h^2) (WHT96 Sect. 6; the orders as REBOUND's
+    ``corrector`` option names them).  In stages, first to last, C = Z(-a_m h, b_{n,1} h), ...,
+    Z(-a_1 h, b_{n,m} h), Z(a_1 h, -b_{n,m} h), ..., Z(a_m h, -b_{n,1} h) (:func:`_corrector_z`; order 3:
+    Z(a_1 h, b_{3,1} h), Z(-a_1 h, -b_{3,1} h)), the order in which REBOUND's synchronisation applies them.
+
+    J. Wisdom, M. Holman, J. Touma, "Symplectic correctors", Fields Inst. Commun. 10 (1996) 217-244;
+    J. Wisdom, Astron. J. 131 (2006) 2294; H. Rein, D. Tamayo, MNRAS 452 (2015) 376-388.
+    """
+    n = _check_int(n, "n", 3)
+    if n not in _CORRECTOR:
+        raise ValueError(f"symplectic correctors are tabulated for orders {sorted(_CORRECTOR)}, got {n}.")
+    half = _CORRECTOR[n]
+    stages: tuple[Stage, ...] = ()
+    for k, b in half + tuple((-k, -b) for k, b in reversed(half)):
+        stages += _corrector_z(k * _CORRECTOR_ALPHA, b)
+    return replace(wisdom_holman(), name=f"whc-{n}", orders=(n, 2), corrector=stages)
+
+
+@functools.cache
+def saba(n: int) -> Splitting:
+    """Laskar & Robutel's SABA_n: n interaction kicks at the Gauss-Legendre nodes x_i of [0, 1] with the
+    Gauss weights, Kepler drifts between them (x_1, x_2 - x_1, ..., 1 - x_n); error O(eps h^{2n} + eps^2 h^2).
+
+    J. Laskar, P. Robutel, "High order symplectic integrators for perturbed Hamiltonian systems",
+    Celest. Mech. Dyn. Astron. 80 (2001) 39-62 (their Table 1 lists these for n <= 4).
+    """
+    n = _check_int(n, "n", 1)
+    x, w = to_unit_interval(*gauss_legendre(n))
+    drifts = np.diff(np.concatenate([[0.0], x, [1.0]]))
+    # the nodes are symmetric about 1/2 only to round-off: symmetrise so the method is exactly symmetric
+    drifts, w = (drifts + drifts[::-1]) / 2, (w + w[::-1]) / 2
+    return Splitting(f"saba-{n}", alternating("kepler", "interaction", drifts, w), (2 * n, 2))
+
+
+@functools.cache
+def saba_10_6_4() -> Splitting:
+    """ABA(10,6,4) of Blanes et al.: 9 Kepler drifts and 8 interaction kicks, symmetric;
+    error O(eps h^10 + eps^2 h^6 + eps^3 h^4).
+
+    S. Blanes, F. Casas, A. Farres, J. Laskar, J. Makazaga, A. Murua, "New families of symplectic
+    splitting methods for numerical integration in dynamical astronomy", Appl. Numer. Math. 68 (2013)
+    58-72, Table 3; the 40-digit values as REBOUND's src/integrator_saba.c tabulates them.
+    """
+    a = (0.03809449742241219545697532230863756534060, 0.1452987161169137492940200726606637497442,
+         0.2076276957255412507162056113249882065158, 0.4359097036515261592231548624010651844006,
+         -0.6538612258327867093807117373907094120024)
+    b = (0.09585888083707521061077150377145884776921, 0.2044461531429987806805077839164344779763,
+         0.2170703479789911017143385924306336714532, -0.01737538195906509300561788011852699719871)
+    return Splitting("saba-10-6-4", alternating("kepler", "interaction", _palindrome(a), b + b[::-1]),
+                     (10, 6, 4))

@@ -28,7 +28,7 @@ from typing import NamedTuple
 import jax.numpy as jnp
 import numpy as np
 
-from integrators import HamiltonianProblem, LagrangianProblem
+from integrators import LagrangianProblem, NBodyProblem
 from suites import metrics
 from suites.base import BenchCase, NodesStudy, Param, ReferenceDataError, SuiteSpec, TrajectorySuite, load_reference
 
@@ -56,7 +56,7 @@ def _key(name: str) -> str:
 
 
 def n_body_problems(gm, name: str):
-    """The Hamiltonian (separable) and Lagrangian N-body problems with masses gm (G = 1), q = (3N,)."""
+    """The Hamiltonian (an NBodyProblem) and Lagrangian N-body problems with masses gm (G = 1), q = (3N,)."""
     m = jnp.asarray(gm)
     n = len(gm)
     i, j = np.triu_indices(n, 1)
@@ -76,7 +76,7 @@ def n_body_problems(gm, name: str):
         return jnp.sum(jnp.cross(q.reshape(n, 3), p.reshape(n, 3)), axis=0)
 
     invariants = (("energy", hamiltonian), ("angular_momentum", angular_momentum))
-    return (HamiltonianProblem(hamiltonian, dim=3 * n, separable=True, invariants=invariants, name=name),
+    return (NBodyProblem(hamiltonian, dim=3 * n, separable=True, invariants=invariants, name=name, gm=tuple(gm)),
             LagrangianProblem(lagrangian, dim=3 * n, invariants=invariants, name=name))
 
 
@@ -84,7 +84,7 @@ class _Model(NamedTuple):
     groups: list[str]  # the bodies, each a group of DE421 bodies ("Sun + Mercury + ...")
     members: list[list[int]]  # their indices in the DE421 extract
     gm: np.ndarray
-    hamiltonian: HamiltonianProblem
+    hamiltonian: NBodyProblem
     lagrangian: LagrangianProblem
 
 

@@ -1,0 +1,152 @@
+"""Splitting methods: a step is a sequence of exact flows of named parts of H (tableaus.Splitting).
+
+:class:`SplittingMethod` runs a :class:`~integrators.tableaus.Splitting` in one of three coordinate
+systems, each providing its named flows (each the exact flow of one part of H, so every stage and
+the step are symplectic maps; HLW Sect. II.5, VI.3):
+
+- ``canonical``, any separable H = T(p) + V(q): ``kinetic`` q <- q + c h dT/dp, ``potential``
+  p <- p - c h dV/dq (a Stormer-Verlet composition is ``tableaus.composition_splitting``);
+- ``jacobi``, an :class:`~integrators.problems.NBodyProblem`: ``kepler`` (the barycentre's free drift
+  and each planet's exact Kepler drift about the interior masses, integrators/nbody.py) and
+  ``interaction`` (the kick of H_int, O(eps) against the Kepler part);
+- ``democratic_heliocentric``, an NBodyProblem: ``kepler`` (about the central mass), ``interaction``
+  (planet-planet terms) and ``jump`` (the central body's kinetic energy |sum P_i|^2 / (2 m_0)).
+
+The kernel runs in those coordinates; the state the step returns is the physical one,
+C(z) mapped back to inertial (q, p), where z is the kernel's state, kept in the carry's ``warm`` slot
+so that no step converts back, and C the scheme's corrector (the identity without one).  The step map
+on (q, p) is therefore C o Psi_h o C^-1, conjugate to the kernel: symplectic, with the kernel's long-time
+behaviour.  ``kernel_steps = n`` advances n kernel steps of h / n per step (one output, one corrector
+and one coordinate change per n kernel steps, as REBOUND does between synchronisations); consecutive
+steps of a scheme that ends with the flow it starts with (all the symmetric ones here) share that
+stage (first-same-as-last), so n steps of WH cost n + 1 drifts, not 2n.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import ClassVar
+
+import jax.numpy as jnp
+import numpy as np
+from jax import lax
+
+from integrators import nbody, tableaus
+from integrators.base import Carry, Integrator, StepInfo
+from integrators.problems import HamiltonianProblem, NBodyProblem
+
+__all__ = ["COORDINATES", "SplittingMethod"]
+
+COORDINATES = {"canonical": frozenset({"kinetic", "potential"}),
+               "jacobi": frozenset({"kepler", "interaction"}),
+               "democratic_heliocentric": frozenset({"kepler", "interaction", "jump"})}
+
+
+@dataclass(frozen=True)
+class SplittingMethod(Integrator):
+    """The splitting ``scheme`` in ``coordinates``, ``kernel_steps`` kernel steps of h / kernel_steps per step."""
+
+    scheme: tableaus.Splitting
+    coordinates: str = "jacobi"
+    kernel_steps: int = 1
+
+    symplectic: ClassVar[bool] = True
+
+    def __post_init__(self):
+        if self.coordinates not in COORDINATES:
+            raise ValueError(f"`coordinates` must be one of {sorted(COORDINATES)}, got {self.coordinates!r}.")
+        unknown = self.scheme.flows - COORDINATES[self.coordinates]
+        if unknown:
+            raise ValueError(f"{self.scheme.name}: flows {sorted(unknown)} are not parts of H in {self.coordinates} "
+                             f"coordinates (those are {sorted(COORDINATES[self.coordinates])}).")
+        if isinstance(self.kernel_steps, bool) or int(self.kernel_steps) != self.kernel_steps or self.kernel_steps < 1:
+            raise ValueError(f"`kernel_steps` must be a positive integer, got {self.kernel_steps!r}.")
+
+    @property
+    def order(self) -> int:
+        return self.scheme.order
+
+    @property
+    def requires_separable(self) -> bool:
+        return self.coordinates == "canonical"
+
+    @property
+    def problem_types(self) -> tuple:
+        return (HamiltonianProblem,) if self.coordinates == "canonical" else (NBodyProblem,)
+
+    # -- coordinates and flows ------------------------------------------------------------------------
+
+    def _transform(self, problem):
+        if self.coordinates == "jacobi":
+            return nbody.jacobi(problem.gm)
+        return nbody.democratic_heliocentric(problem.gm)
+
+    def _to_kernel(self, problem, q, p):
+        return (q, p) if self.coordinates == "canonical" else self._transform(problem).from_inertial(q, p)
+
+    def _to_inertial(self, problem, z):
+        return z if self.coordinates == "canonical" else self._transform(problem).to_inertial(*z)
+
+    def _flows(self, problem) -> dict:
+        """name -> (z, dt) -> z, the exact flow over dt of that part of H in the kernel's coordinates."""
+        if self.coordinates == "canonical":
+            return {"kinetic": lambda z, dt: (z[0] + dt * problem.dH_dp(*z), z[1]),
+                    "potential": lambda z, dt: (z[0], z[1] - dt * problem.dH_dq(*z))}
+        gm = np.asarray(problem.gm)
+        total = float(gm.sum())
+        coordinates = self._transform(problem)
+        if self.coordinates == "jacobi":
+            eta = np.cumsum(gm)
+            masses = np.concatenate([[total], gm[1:] * eta[:-1] / eta[1:]])  # Jacobi masses m'_i
+            mus = eta[1:]
+        else:
+            masses, mus = gm, np.full(len(gm) - 1, gm[0])
+
+        def kepler(z, dt):
+            Q, P = nbody.drift_bodies(*z, masses, mus, dt)
+            return Q.at[0].add(dt * P[0] / total), P
+
+        def interaction(z, dt):
+            # The barycentre's row is zero in exact arithmetic (H_int is translation invariant) and is kept
+            # exactly zero, so the total momentum stays what it was.
+            force = nbody.interaction_gradient(coordinates, problem.gm, z[0]).at[0].set(0.0)
+            return z[0], z[1] - dt * force
+
+        def jump(z, dt):
+            Q, P = z
+            return Q.at[1:].add(dt * jnp.sum(P[1:], axis=0) / gm[0]), P
+
+        return {"kepler": kepler, "interaction": interaction, "jump": jump}
+
+    @staticmethod
+    def _apply(flows, stages, z, dt):
+        # the stages are data: the loop unrolls a fixed sequence at trace time, it does not loop over steps
+        for flow, c in stages:
+            z = flows[flow](z, c * dt)
+        return z
+
+    # -- the step ---------------------------------------------------------------------------------------
+
+    def init(self, problem, state0, h) -> Carry:
+        q, p = (jnp.asarray(x) for x in state0)
+        flows = self._flows(problem)
+        # the corrector's coefficients scale with the kernel's step (WHT96), h / kernel_steps
+        z = self._apply(flows, tableaus.inverse_stages(self.scheme.corrector), self._to_kernel(problem, q, p),
+                        h / self.kernel_steps)
+        return Carry((q, p), z)
+
+    def step(self, problem, carry, h):
+        flows, stages, n = self._flows(problem), self.scheme.stages, self.kernel_steps
+        dt = h / n
+        z = carry.warm
+        (first, c_first), (last, c_last) = stages[0], stages[-1]
+        if n > 1 and first == last and len(stages) > 1:
+            # first-same-as-last: between kernel steps the last stage and the next first one merge
+            body = stages[1:-1] + ((last, c_last + c_first),)
+            z = self._apply(flows, stages[:1], z, dt)
+            z, _ = lax.scan(lambda z, _: (self._apply(flows, body, z, dt), None), z, None, length=n - 1)
+            z = self._apply(flows, stages[1:], z, dt)
+        else:
+            z, _ = lax.scan(lambda z, _: (self._apply(flows, stages, z, dt), None), z, None, length=n)
+        state = self._to_inertial(problem, self._apply(flows, self.scheme.corrector, z, dt))
+        return Carry(state, z), StepInfo.explicit()
