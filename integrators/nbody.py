@@ -46,13 +46,11 @@ from dataclasses import dataclass
 from functools import cached_property
 from math import factorial
 
-import jax
 import jax.numpy as jnp
 import numpy as np
 from jax import lax
 
-__all__ = ["Coordinates", "democratic_heliocentric", "drift_bodies", "interaction_gradient", "jacobi", "kepler_drift",
-           "stumpff"]
+__all__ = ["Coordinates", "democratic_heliocentric", "interaction_gradient", "jacobi", "kepler_drift", "stumpff"]
 
 _EPS = float(np.finfo(np.float64).eps)
 _MAX_ITER = 50  # Laguerre-Conway converges cubically: a handful of iterations; the cap is a guard
@@ -69,33 +67,46 @@ def _series(z, n: int):
     return out
 
 
-def stumpff(z):
-    """The Stumpff functions (c0, c1, c2, c3) at z, for any real z.
-
-    c0 = cos s, c1 = sin s / s, c2 = (1 - cos s) / z, c3 = (s - sin s) / (s z) with s = sqrt(z) for z > 0,
-    the hyperbolic functions of sqrt(-z) for z < 0; Taylor series for |z| <= 1.  Written so that every
-    branch is finite wherever it is computed (``jnp.where`` evaluates both, and jacfwd differentiates both).
-    """
-    small = jnp.abs(z) <= 1.0
-    zs = jnp.where(small, 1.0, z)  # the closed forms only see |z| > 1
+def _closed_c2_c3(z):
+    """(c2, c3) by their closed forms where |z| > 1 (elsewhere finite values that are not used)."""
+    zs = jnp.where(jnp.abs(z) <= 1.0, 1.0, z)
     s = jnp.sqrt(jnp.abs(zs))
     elliptic = zs > 0
     half = jnp.where(elliptic, jnp.sin(s / 2), jnp.sinh(s / 2))
-    c0 = jnp.where(elliptic, jnp.cos(s), jnp.cosh(s))
     c1 = jnp.where(elliptic, jnp.sin(s), jnp.sinh(s)) / s
-    c2 = 2 * half * half / jnp.abs(zs)  # 1 - cos s = 2 sin^2(s / 2): no cancellation
-    c3 = (1.0 - c1) / zs
-    return tuple(jnp.where(small, _series(z, n), c) for n, c in enumerate((c0, c1, c2, c3)))
+    return 2 * half * half / jnp.abs(zs), (1.0 - c1) / zs  # 1 - cos s = 2 sin^2(s / 2): no cancellation
+
+
+def stumpff(z):
+    """The Stumpff functions (c0, c1, c2, c3) at z (an array), for any real z.
+
+    c2 = (1 - cos s) / z and c3 = (s - sin s) / (s z) with s = sqrt(z) for z > 0 (the hyperbolic functions
+    of sqrt(-z) for z < 0), Taylor series for |z| <= 1; then c0 = 1 - z c2 and c1 = 1 - z c3 (exact
+    identities; |z c_k| <= 1/2 where the series is used, so no digits are lost).  When every |z| <= 1,
+    as for planetary drifts of a fraction of an orbit, ``lax.cond`` skips the closed forms; otherwise both
+    are computed and selected, each finite wherever it is computed (jacfwd differentiates both).
+    """
+    def series(z):
+        return _series(z, 2), _series(z, 3)
+
+    def general(z):
+        small = jnp.abs(z) <= 1.0
+        return tuple(jnp.where(small, a, b) for a, b in zip(series(z), _closed_c2_c3(z)))
+
+    c2, c3 = lax.cond(jnp.all(jnp.abs(z) <= 1.0), series, general, z)
+    return 1.0 - z * c2, 1.0 - z * c3, c2, c3
 
 
 def kepler_drift(x, v, mu, dt):
-    """The exact two-body flow over ``dt``: (x, v) of shape (3,) with gravitational parameter ``mu``.
+    """The exact two-body flow over ``dt``: states x, v of shape (..., 3), gravitational parameters ``mu``
+    of shape (...), one per orbit.
 
-    Pure JAX (vmap over bodies, jit, jacfwd); elliptic, parabolic and hyperbolic orbits (module docstring).
+    Pure JAX (jit, vmap, jacfwd); elliptic, parabolic and hyperbolic orbits (module docstring).  The orbits
+    are solved together, so one ``lax.cond`` and one ``lax.while_loop`` serve them all.
     """
-    r0 = jnp.sqrt(jnp.dot(x, x))
-    eta0 = jnp.dot(x, v)
-    beta = 2.0 * mu / r0 - jnp.dot(v, v)
+    r0 = jnp.sqrt(jnp.sum(x * x, axis=-1))
+    eta0 = jnp.sum(x * v, axis=-1)
+    beta = 2.0 * mu / r0 - jnp.sum(v * v, axis=-1)
     zeta0 = mu - beta * r0
 
     def g_functions(X):
@@ -113,7 +124,8 @@ def kepler_drift(x, v, mu, dt):
 
     def going(state):
         X, dX, k = state
-        return (jnp.abs(dX) > 4 * _EPS * jnp.abs(X)) & (k < _MAX_ITER)
+        # iterating a converged orbit further moves it by round-off only, so one test serves all
+        return jnp.any(jnp.abs(dX) > 4 * _EPS * jnp.abs(X)) & (k < _MAX_ITER)
 
     # Start from the second-order expansion of X(dt) = dt / r0 - eta0 dt^2 / (2 r0^3) + ...; a poor start
     # only costs iterations (the iteration converges from anywhere).
@@ -121,8 +133,8 @@ def kepler_drift(x, v, mu, dt):
     X, _, _ = lax.while_loop(going, laguerre, laguerre((X0, jnp.inf, 0)))
     _, G1, G2, G3 = g_functions(X)
     r = r0 + eta0 * G1 + zeta0 * G2
-    f, g = -mu * G2 / r0, dt - mu * G3
-    fd, gd = -mu * G1 / (r0 * r), -mu * G2 / r
+    f, g = (-mu * G2 / r0)[..., None], (dt - mu * G3)[..., None]
+    fd, gd = (-mu * G1 / (r0 * r))[..., None], (-mu * G2 / r)[..., None]
     return x + f * x + g * v, v + fd * x + gd * v
 
 
@@ -147,15 +159,22 @@ class Coordinates:
     def from_inertial(self, q, p):
         """(Q, P) of shape (N, 3) from inertial q, p of shape (3N,)."""
         n = self._A.shape[0]
-        return jnp.asarray(self._A) @ q.reshape(n, 3), jnp.asarray(self._A_inv).T @ p.reshape(n, 3)
+        return _apply(self._A, q.reshape(n, 3)), _apply(self._A_inv.T, p.reshape(n, 3))
 
     def to_inertial(self, Q, P):
         """Inertial (q, p) of shape (3N,) from (Q, P) of shape (N, 3)."""
-        return (jnp.asarray(self._A_inv) @ Q).ravel(), (jnp.asarray(self._A).T @ P).ravel()
+        return _apply(self._A_inv, Q).ravel(), _apply(self._A.T, P).ravel()
 
     def positions(self, Q):
         """Inertial positions (N, 3) from Q."""
-        return jnp.asarray(self._A_inv) @ Q
+        return _apply(self._A_inv, Q)
+
+
+def _apply(matrix: np.ndarray, x):
+    """matrix @ x for a constant N x N matrix and x of shape (N, 3), as a broadcast sum: XLA on CPU fuses
+    it into the step, where a dot of these tiny shapes is a library call (a Jacobi round trip measured
+    1.4 us as dots, 0.06 us so)."""
+    return jnp.sum(jnp.asarray(matrix)[:, :, None] * x[None, :, :], axis=1)
 
 
 def jacobi(gm) -> Coordinates:
@@ -179,38 +198,29 @@ def democratic_heliocentric(gm) -> Coordinates:
     return Coordinates("democratic_heliocentric", tuple(map(tuple, A.tolist())))
 
 
-def _pair_potential(x, m, pairs):
-    """-sum over ``pairs`` (i, j) of m_i m_j / |x_i - x_j| (x of shape (N, 3))."""
-    i, j = pairs
-    d = x[i] - x[j]
-    return -jnp.sum(m[i] * m[j] / jnp.sqrt(jnp.sum(d * d, axis=1)))
+def _pair_gradient(x, weights):
+    """d/dx of -sum_{i<j} W_ij / |x_i - x_j| for the symmetric weights W (zero diagonal), x of shape (N, 3).
 
-
-def drift_bodies(Q, P, masses, mus, dt):
-    """Kepler drift of bodies 1..N-1 (Q, P of shape (N, 3), momenta P = m v), the first body untouched."""
-    m = jnp.asarray(masses)[1:, None]
-    x, v = jax.vmap(kepler_drift, in_axes=(0, 0, 0, None))(Q[1:], P[1:] / m, jnp.asarray(mus), dt)
-    return Q.at[1:].set(x), P.at[1:].set(v * m)
+    Dense over all pairs: for the few bodies of a planetary system an (N, N, 3) array costs less than
+    gathering pair indices (and the scatter-add autodiff would make of it).
+    """
+    d = x[:, None, :] - x[None, :, :]
+    r2 = jnp.sum(d * d, axis=-1) + jnp.eye(x.shape[0])  # the diagonal, weighted 0, kept away from 0 / 0
+    w = jnp.asarray(weights) / (r2 * jnp.sqrt(r2))
+    return jnp.sum(w[..., None] * d, axis=1)
 
 
 def interaction_gradient(coordinates: Coordinates, gm, Q):
     """dH_int/dQ of the coordinates' interaction Hamiltonian (module docstring) at Q (N, 3)."""
-    m = jnp.asarray(gm)
-    n = len(gm)
-    i, j = np.triu_indices(n, 1)
+    m = np.asarray(gm, dtype=np.float64)
+    weights = np.outer(m, m)
+    np.fill_diagonal(weights, 0.0)
     if coordinates.name == "jacobi":
-        keep = ~((i == 0) & (j == 1))
-        pairs = (i[keep], j[keep])
-        eta = np.cumsum(np.asarray(gm))
-
-        def potential(Q):
-            r = jnp.sqrt(jnp.sum(Q[2:] ** 2, axis=1))
-            return jnp.sum(m[2:] * jnp.asarray(eta[1:-1]) / r) + _pair_potential(coordinates.positions(Q), m, pairs)
-    else:
-        keep = i > 0
-        pairs = (i[keep], j[keep])
-
-        def potential(Q):
-            return _pair_potential(Q, m, pairs)
-
-    return jax.grad(potential)(Q)
+        weights[0, 1] = weights[1, 0] = 0.0  # the Sun-planet-1 pair is all Kepler (module docstring)
+        # q = A^-1 Q, so d/dQ = A^-T d/dq; the indirect terms m_i eta_{i-1} / |Q_i|, i >= 2, are direct in Q
+        grad = _apply(coordinates._A_inv.T, _pair_gradient(coordinates.positions(Q), weights))
+        k = jnp.asarray(m[2:] * np.cumsum(m)[1:-1])
+        r2 = jnp.sum(Q[2:] ** 2, axis=1)
+        return grad.at[2:].add(-(k / (r2 * jnp.sqrt(r2)))[:, None] * Q[2:])
+    weights[0, :] = weights[:, 0] = 0.0  # democratic heliocentric: planet-planet terms only
+    return _pair_gradient(Q, weights)

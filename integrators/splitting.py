@@ -81,40 +81,52 @@ class SplittingMethod(Integrator):
             return nbody.jacobi(problem.gm)
         return nbody.democratic_heliocentric(problem.gm)
 
+    def _masses(self, problem) -> tuple[np.ndarray, np.ndarray]:
+        """The masses conjugate to the coordinates (the barycentre's: the total) and each planet's mu."""
+        gm = np.asarray(problem.gm)
+        if self.coordinates == "jacobi":
+            eta = np.cumsum(gm)
+            return np.concatenate([[eta[-1]], gm[1:] * eta[:-1] / eta[1:]]), eta[1:]  # Jacobi masses m'_i
+        return np.concatenate([[gm.sum()], gm[1:]]), np.full(len(gm) - 1, gm[0])
+
+    # The N-body kernels carry velocities V = P / m, as REBOUND does: a drift that divided P by m and
+    # multiplied back rounds twice per drift, and that round trip is biased for a fixed m (the energy of a
+    # Kepler-only run drifted linearly, 1e-12 over 1.6e5 drifts, against 1e-14 with velocities).
     def _to_kernel(self, problem, q, p):
-        return (q, p) if self.coordinates == "canonical" else self._transform(problem).from_inertial(q, p)
+        if self.coordinates == "canonical":
+            return q, p
+        Q, P = self._transform(problem).from_inertial(q, p)
+        return Q, P / jnp.asarray(self._masses(problem)[0])[:, None]
 
     def _to_inertial(self, problem, z):
-        return z if self.coordinates == "canonical" else self._transform(problem).to_inertial(*z)
+        if self.coordinates == "canonical":
+            return z
+        Q, V = z
+        return self._transform(problem).to_inertial(Q, V * jnp.asarray(self._masses(problem)[0])[:, None])
 
     def _flows(self, problem) -> dict:
         """name -> (z, dt) -> z, the exact flow over dt of that part of H in the kernel's coordinates."""
         if self.coordinates == "canonical":
             return {"kinetic": lambda z, dt: (z[0] + dt * problem.dH_dp(*z), z[1]),
                     "potential": lambda z, dt: (z[0], z[1] - dt * problem.dH_dq(*z))}
-        gm = np.asarray(problem.gm)
-        total = float(gm.sum())
-        coordinates = self._transform(problem)
-        if self.coordinates == "jacobi":
-            eta = np.cumsum(gm)
-            masses = np.concatenate([[total], gm[1:] * eta[:-1] / eta[1:]])  # Jacobi masses m'_i
-            mus = eta[1:]
-        else:
-            masses, mus = gm, np.full(len(gm) - 1, gm[0])
+        masses, mus = self._masses(problem)
+        coordinates, m0 = self._transform(problem), problem.gm[0]
+        inverse_mass = jnp.asarray(1.0 / masses)[:, None]
 
         def kepler(z, dt):
-            Q, P = nbody.drift_bodies(*z, masses, mus, dt)
-            return Q.at[0].add(dt * P[0] / total), P
+            Q, V = z
+            x, v = nbody.kepler_drift(Q[1:], V[1:], jnp.asarray(mus), dt)
+            return jnp.concatenate([Q[:1] + dt * V[:1], x]), V.at[1:].set(v)
 
         def interaction(z, dt):
             # The barycentre's row is zero in exact arithmetic (H_int is translation invariant) and is kept
             # exactly zero, so the total momentum stays what it was.
             force = nbody.interaction_gradient(coordinates, problem.gm, z[0]).at[0].set(0.0)
-            return z[0], z[1] - dt * force
+            return z[0], z[1] - dt * force * inverse_mass
 
         def jump(z, dt):
-            Q, P = z
-            return Q.at[1:].add(dt * jnp.sum(P[1:], axis=0) / gm[0]), P
+            Q, V = z
+            return Q.at[1:].add(dt * jnp.sum(V[1:] * jnp.asarray(masses[1:])[:, None], axis=0) / m0), V
 
         return {"kepler": kepler, "interaction": interaction, "jump": jump}
 
