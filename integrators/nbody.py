@@ -13,7 +13,7 @@ zeta0 = mu - beta r0, the universal anomaly X solves
 with the Stiefel functions G_k(X) = X^k c_k(beta X^2) and the Stumpff functions c_k (:func:`stumpff`).
 f is increasing (f' = r > 0) and convex-or-concave in one piece per sign of f'', so the Laguerre-Conway
 iteration (Conway 1986, Celest. Mech. 39, 199: n = 5) converges from any start; it runs in a
-``lax.while_loop`` until the correction is at round-off (cap ``_MAX_ITER``).  The state then follows from
+``lax.while_loop`` until the correction is below the round-off of f (cap ``_MAX_ITER``).  The state then follows from
 the Gauss f and g functions written as increments, which keeps the round-off relative to the change:
 
     x = x0 + (-mu G2 / r0) x0 + (dt - mu G3) v0,   v = v0 + (-mu G1 / (r0 r)) x0 + (-mu G2 / r) v0.
@@ -120,17 +120,21 @@ def kepler_drift(x, v, mu, dt):
         fp = r0 + eta0 * G1 + zeta0 * G2
         fpp = eta0 * G0 + zeta0 * G1
         dX = 5.0 * f / (fp + jnp.sqrt(jnp.abs(16.0 * fp * fp - 20.0 * f * fpp)))
-        return X - dX, dX, k + 1
+        # f is a sum of terms that round to 4 eps of their magnitudes: a correction below that over f'
+        # is noise (|dX| <= 4 eps |X| alone is never met where the terms exceed dt: drifts of several
+        # orbits, hyperbolic ones), so it counts as converged
+        noise = 4 * _EPS * (jnp.abs(r0 * X) + jnp.abs(eta0 * G2) + jnp.abs(zeta0 * G3) + jnp.abs(dt)) / fp
+        return X - dX, jnp.abs(dX) > jnp.maximum(noise, 4 * _EPS * jnp.abs(X)), k + 1
 
     def going(state):
-        X, dX, k = state
+        _, unconverged, k = state
         # iterating a converged orbit further moves it by round-off only, so one test serves all
-        return jnp.any(jnp.abs(dX) > 4 * _EPS * jnp.abs(X)) & (k < _MAX_ITER)
+        return jnp.any(unconverged) & (k < _MAX_ITER)
 
     # Start from the second-order expansion of X(dt) = dt / r0 - eta0 dt^2 / (2 r0^3) + ...; a poor start
     # only costs iterations (the iteration converges from anywhere).
     X0 = dt / r0 * (1.0 - 0.5 * dt * eta0 / (r0 * r0))
-    X, _, _ = lax.while_loop(going, laguerre, laguerre((X0, jnp.inf, 0)))
+    X, _, _ = lax.while_loop(going, laguerre, laguerre((X0, True, 0)))
     _, G1, G2, G3 = g_functions(X)
     r = r0 + eta0 * G1 + zeta0 * G2
     f, g = (-mu * G2 / r0)[..., None], (dt - mu * G3)[..., None]

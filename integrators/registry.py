@@ -82,6 +82,9 @@ FAMILIES: dict[str, Family] = {
         # Wisdom-Holman-type splittings of N-body problems (integrators/splitting.py)
         Family("whc", lambda n, **o: SplittingMethod(tableaus.wisdom_holman_corrected(n), **o), (3, 5, 7, 11, 17),
                False, "Wisdom-Holman in Jacobi coordinates with the symplectic corrector of order n"),
+        Family("whck", lambda n, **o: SplittingMethod(tableaus.wisdom_holman_kernel_corrected(n), **o),
+               (3, 5, 7, 11, 17), False,
+               "WH with the WHT96 modified-kick kernel and the symplectic corrector of order n (REBOUND's WHCKM)"),
         Family("saba", lambda n, **o: SplittingMethod(tableaus.saba(n), **o), (1, 2, 3, 4), False,
                "Laskar-Robutel SABA_n in Jacobi coordinates: n kicks at the Gauss nodes, O(eps h^2n + eps^2 h^2)"),
         Family("hp-lie-cayley", lambda s, **o: HPLieCollocation(CayleyMap(), s, **o), (1, 2, 3), True,

@@ -25,8 +25,10 @@ stage (first-same-as-last), so n steps of WH cost n + 1 drifts, not 2n.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import partial
 from typing import ClassVar
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 from jax import lax
@@ -38,7 +40,7 @@ from integrators.problems import HamiltonianProblem, NBodyProblem
 __all__ = ["COORDINATES", "SplittingMethod"]
 
 COORDINATES = {"canonical": frozenset({"kinetic", "potential"}),
-               "jacobi": frozenset({"kepler", "interaction"}),
+               "jacobi": frozenset({"kepler", "interaction", "modified_kick"}),
                "democratic_heliocentric": frozenset({"kepler", "interaction", "jump"})}
 
 
@@ -124,11 +126,19 @@ class SplittingMethod(Integrator):
             force = nbody.interaction_gradient(coordinates, problem.gm, z[0]).at[0].set(0.0)
             return z[0], z[1] - dt * force * inverse_mass
 
+        def modified_kick(z, dt):
+            def force(Q):
+                return nbody.interaction_gradient(coordinates, problem.gm, Q).at[0].set(0.0)
+
+            g = force(z[0])
+            g, hessian_g = jax.jvp(force, (z[0],), (g * inverse_mass,))
+            return z[0], z[1] - dt * (g - dt * dt / 12 * hessian_g) * inverse_mass
+
         def jump(z, dt):
             Q, V = z
             return Q.at[1:].add(dt * jnp.sum(V[1:] * jnp.asarray(masses[1:])[:, None], axis=0) / m0), V
 
-        return {"kepler": kepler, "interaction": interaction, "jump": jump}
+        return {"kepler": kepler, "interaction": interaction, "modified_kick": modified_kick, "jump": jump}
 
     @staticmethod
     def _apply(flows, stages, z, dt):
@@ -141,11 +151,7 @@ class SplittingMethod(Integrator):
 
     def init(self, problem, state0, h) -> Carry:
         q, p = (jnp.asarray(x) for x in state0)
-        flows = self._flows(problem)
-        # the corrector's coefficients scale with the kernel's step (WHT96), h / kernel_steps
-        z = self._apply(flows, tableaus.inverse_stages(self.scheme.corrector), self._to_kernel(problem, q, p),
-                        h / self.kernel_steps)
-        return Carry((q, p), z)
+        return Carry((q, p), _kernel_state(self, problem, q, p, h))
 
     def step(self, problem, carry, h):
         flows, stages, n = self._flows(problem), self.scheme.stages, self.kernel_steps
@@ -162,3 +168,12 @@ class SplittingMethod(Integrator):
             z, _ = lax.scan(lambda z, _: (self._apply(flows, stages, z, dt), None), z, None, length=n)
         state = self._to_inertial(problem, self._apply(flows, self.scheme.corrector, z, dt))
         return Carry(state, z), StepInfo.explicit()
+
+
+@partial(jax.jit, static_argnums=(0, 1))
+def _kernel_state(method: SplittingMethod, problem, q, p, h):
+    """C^-1 of the kernel coordinates of (q, p), compiled: ``integrate`` calls ``init`` outside ``jit``, and
+    run op by op the corrector's while loops compiled one by one (30 s for whck-17's 50 stages)."""
+    # the corrector's coefficients scale with the kernel's step (WHT96), h / kernel_steps
+    return method._apply(method._flows(problem), tableaus.inverse_stages(method.scheme.corrector),
+                         method._to_kernel(problem, q, p), h / method.kernel_steps)

@@ -53,6 +53,7 @@ __all__ = [
     "wisdom_holman",
     "wisdom_holman_corrected",
     "wisdom_holman_dh",
+    "wisdom_holman_kernel_corrected",
     "yoshida4",
     "yoshida6",
 ]
@@ -705,6 +706,20 @@ def wisdom_holman_corrected(n: int) -> Splitting:
     for k, b in half + tuple((-k, -b) for k, b in reversed(half)):
         stages += _corrector_z(k * _CORRECTOR_ALPHA, b)
     return replace(wisdom_holman(), name=f"whc-{n}", orders=(n, 2), corrector=stages)
+
+
+@functools.cache
+def wisdom_holman_kernel_corrected(n: int) -> Splitting:
+    """The WHT96 kernel (Kepler h/2, modified kick h, Kepler h/2) with the symplectic corrector of order n.
+
+    The modified kick (integrators/splitting.py) removes the eps^2 h^2 term of WH's error (WHT96 Sect. 10),
+    leaving O(eps h^n + eps^2 h^4); REBOUND's WHCKL is this kernel with the modified kick's force
+    approximated by a finite difference (the "lazy implementer's" kernel, not exactly symplectic) and
+    n = 17 (H. Rein, D. Tamayo, G. Brown, MNRAS 489 (2019) 4632-4640).
+    """
+    corrected = wisdom_holman_corrected(n)
+    return replace(corrected, name=f"whck-{n}", orders=(n, 4),
+                   stages=(("kepler", 0.5), ("modified_kick", 1.0), ("kepler", 0.5)))
 
 
 @functools.cache
