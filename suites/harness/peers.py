@@ -8,9 +8,10 @@ excluded, reported apart), the final relative energy error, and the largest body
 10^3 years against REBOUND's IAS15 run to that time (the model truth: same model, machine-precision
 integrator).  REBOUND (Rein & Liu 2012; WHFast: Rein & Tamayo 2015; SABA: Laskar & Robutel 2001,
 Rein, Tamayo & Brown 2019; IAS15: Rein & Spiegel 2015) and heyoka (Biscani & Izzo, MNRAS 497, 2020;
-Taylor's method, tolerance 1e-15) are the optional extra ``peers``; rows of a missing one are left out.  Wisdom-Holman methods split Kepler motion from the
-interactions (exact for two bodies), geomint's compositions split kinetic from potential energy: at the
-same h the Sun's dominance costs the latter about the mass ratio, which is what bounds the comparison.
+Taylor's method, tolerance 1e-15) are the optional extra ``peers``; rows of a missing one are left out.
+Wisdom-Holman methods (REBOUND's and geomint's wh, whc-n, whck-n, saba-n, saba-10-6-4) split Kepler
+motion from the interactions (exact for two bodies); geomint's compositions split kinetic from
+potential energy: at the same h the Sun's dominance costs the latter about the mass ratio.
 """
 
 from __future__ import annotations
@@ -24,14 +25,20 @@ import numpy as np
 
 import integrators
 from integrators import integrate
+from integrators.splitting import SplittingMethod
 from suites import solar_system
 
 DAYS_PER_YEAR = 365.25
 TRUTH_YEARS = 1e3
 
-# (integrator, h in days): settings where each method is stable and resolves Jupiter (4333-day period)
+# (integrator, h in days): settings where each method is stable and resolves Jupiter (4333-day period).
+# The Wisdom-Holman-type splittings (integrators/splitting.py) run kernel steps of h and output every
+# OUTPUT_DAYS (``kernel_steps``), as REBOUND does between synchronisations; the compositions output every h.
 GEOMINT = (("stormer-verlet", 50.0), ("yoshida-4", 100.0), ("yoshida-6", 200.0), ("kahan-li-8", 200.0),
-           ("kahan-li-8", 100.0), ("sprk-gauss-4", 400.0), ("spectral-cheb-12", 1825.0))
+           ("kahan-li-8", 100.0), ("sprk-gauss-4", 400.0), ("spectral-cheb-12", 1825.0),
+           ("wh", 200.0), ("whc-17", 200.0), ("whck-17", 200.0), ("saba-4", 200.0), ("saba-10-6-4", 200.0),
+           ("saba-10-6-4", 730.5))
+OUTPUT_DAYS = 36525.0  # 100 years: the model-truth check at 10^3 years is the 10th output
 REBOUND = (("whfast", 200.0), ("whckl", 200.0), ("saba(10,6,4)", 200.0), ("ias15", None))
 
 
@@ -98,16 +105,29 @@ def _truth_error(positions, truth) -> float:
     return float(np.max(np.linalg.norm(positions - truth, axis=1)) * solar_system.AU_KM)
 
 
+def kernel_steps(name: str, h: float) -> int:
+    """Kernel steps per output step: OUTPUT_DAYS / h for the splittings, 1 for the others."""
+    return max(1, round(OUTPUT_DAYS / h)) if isinstance(integrators.get(name), SplittingMethod) else 1
+
+
+def geomint_method(name: str, h: float):
+    """(method, output step in days) of a GEOMINT row."""
+    n = kernel_steps(name, h)
+    suite = solar_system.make_outer(h=h * n)
+    options = suite.options_for(name) | ({"kernel_steps": n} if n > 1 else {})
+    return integrators.get(name, **options), h * n
+
+
 def run_geomint(name: str, h: float, years: float) -> Row:
-    suite = solar_system.make_outer(h=h)
-    method = integrators.get(name, **suite.options_for(name))
+    method, h_out = geomint_method(name, h)
+    suite = solar_system.make_outer(h=h_out)
     problem = suite.problem_for(method)
     energy = problem.invariants[0][1]
-    steps, near = round(years * DAYS_PER_YEAR / h), round(TRUTH_YEARS * DAYS_PER_YEAR / h)
-    traj = integrate(method, problem, suite.state0, h, steps)
+    steps, near = max(1, round(years * DAYS_PER_YEAR / h_out)), round(TRUTH_YEARS * DAYS_PER_YEAR / h_out)
+    traj = integrate(method, problem, suite.state0, h_out, steps)
     error = np.nan  # both start from the model's barycentric state at rest, so positions compare directly
     if rebound_available() and near <= steps:
-        error = _truth_error(traj.q[near].reshape(-1, 3), model_truth(near * h))
+        error = _truth_error(traj.q[near].reshape(-1, 3), model_truth(near * h_out))
     e0, e1 = float(energy(traj.q[0], traj.p[0])), float(energy(traj.q[-1], traj.p[-1]))
     return Row("geomint", name, h, years, traj.wall_time_s, traj.compile_time_s, abs(e1 - e0) / abs(e0), error)
 
@@ -171,5 +191,20 @@ def rows_json(rows: list[Row]) -> dict:
     return {"schema": "geomint.peers/1", "suite": "solar_outer", "rows": [asdict(r) for r in rows]}
 
 
-__all__ = ["GEOMINT", "REBOUND", "Row", "heyoka_available", "implicit", "model_truth", "peer_table", "rebound_available",
-           "rows_json", "run_geomint", "run_heyoka", "run_rebound"]
+__all__ = [
+    "GEOMINT",
+    "OUTPUT_DAYS",
+    "REBOUND",
+    "Row",
+    "geomint_method",
+    "heyoka_available",
+    "implicit",
+    "kernel_steps",
+    "model_truth",
+    "peer_table",
+    "rebound_available",
+    "rows_json",
+    "run_geomint",
+    "run_heyoka",
+    "run_rebound",
+]
