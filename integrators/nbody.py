@@ -55,8 +55,9 @@ __all__ = ["Coordinates", "democratic_heliocentric", "interaction_gradient", "ja
 _EPS = float(np.finfo(np.float64).eps)
 _MAX_ITER = 50  # Laguerre-Conway converges cubically: a handful of iterations; the cap is a guard
 # Below |z| = 1 the closed forms lose digits to cancellation (c3 = (1 - c1) / z loses about log10(6 / |z|));
-# there the Taylor series sum_k (-z)^k / (2k + n)! is used, whose terms after 12 are below 1 / 27! < 1e-28.
-_SERIES_TERMS = 12
+# there the Taylor series sum_k (-z)^k / (2k + n)! is used, truncated after k = 8: the rest is below
+# 1 / (18 + n)! <= 4.2e-19 (n = 2, 3), under 1e-2 ulp of c_n >= 1/6 - 1/120.
+_SERIES_TERMS = 8
 
 
 def _series(z, n: int):
