@@ -21,6 +21,7 @@ import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass
 
+import jax
 import numpy as np
 
 import integrators
@@ -124,12 +125,18 @@ def run_geomint(name: str, h: float, years: float) -> Row:
     problem = suite.problem_for(method)
     energy = problem.invariants[0][1]
     steps, near = max(1, round(years * DAYS_PER_YEAR / h_out)), round(TRUTH_YEARS * DAYS_PER_YEAR / h_out)
+    # a splitting's init (C^-1 into the kernel's coordinates) is compiled on first use: compile it here,
+    # timed with the compilation, or integrate would count it as run time
+    t0 = time.perf_counter()
+    jax.block_until_ready(method.init(problem, suite.state0, h_out))
+    init_compile = time.perf_counter() - t0
     traj = integrate(method, problem, suite.state0, h_out, steps)
     error = np.nan  # both start from the model's barycentric state at rest, so positions compare directly
     if rebound_available() and near <= steps:
         error = _truth_error(traj.q[near].reshape(-1, 3), model_truth(near * h_out))
     e0, e1 = float(energy(traj.q[0], traj.p[0])), float(energy(traj.q[-1], traj.p[-1]))
-    return Row("geomint", name, h, years, traj.wall_time_s, traj.compile_time_s, abs(e1 - e0) / abs(e0), error)
+    return Row("geomint", name, h, years, traj.wall_time_s, traj.compile_time_s + init_compile, abs(e1 - e0) / abs(e0),
+               error)
 
 
 def run_rebound(method: str, h: float | None, years: float) -> Row:
