@@ -250,7 +250,7 @@ def test_methods_are_rebounds_step_for_step(outer, name, rebound_method, correct
     assert np.max(np.abs(traj.q[-1].reshape(-1, 3) - x)) <= 1e-12 * np.abs(x).max()
 
 
-@pytest.mark.parametrize("name", ["wh", "wh-dh", "whc-5", "whck-5", "saba-3", "saba-10-6-4"])
+@pytest.mark.parametrize("name", ["wh", "wh-dh", "whc-3", "whck-3", "saba-3", "saba-10-6-4"])  # any corrector: the fewest stages
 def test_step_map_is_symplectic(outer, name):
     # M = dPhi/dz of the whole step (coordinate changes, corrector and drifts included), conjugated by the
     # canonical scaling q_i sqrt(m_i / h), p_i sqrt(h / m_i) that makes its entries O(1) (D^T J D = J, so
