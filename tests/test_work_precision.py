@@ -50,27 +50,18 @@ def test_diffrax_on_kepler_within_its_tolerance(solver, rtol):
     assert again.compile_time_s == 0.0 and np.array_equal(again.q, traj.q)  # compiled once
 
 
-@needs_diffrax
-def test_diffrax_on_the_quaternion_form_of_the_rigid_body():
+@pytest.mark.parametrize("name", [pytest.param("dopri8", marks=needs_diffrax), "dop853"])
+def test_adaptive_baselines_on_the_quaternion_form_of_the_rigid_body(name):
     suite = rigid_body.make()
     rtol = 1e-10
-    method = integrators.get("dopri8", rtol=rtol, atol=rtol * 1e-2)
+    method = integrators.get(name, rtol=rtol, atol=rtol * 1e-2)
     traj = integrators.integrate(method, suite.problem_for(method), suite.state0, 0.5, 20)
     _, summary = suite.metrics(traj.times, traj.q, traj.p)
-    bound = 10 * _steps(traj, "dopri8") * (2 * rtol + rtol * 1e-2)
-    assert summary["max_body_momentum_error"] <= bound and summary["max_attitude_error"] <= bound
-    assert summary["max_orthogonality_error"] < 1e-14  # R read from the normalized quaternion
-
-
-def test_dop853_on_the_quaternion_form_of_the_rigid_body():
-    suite = rigid_body.make()
-    rtol = 1e-10
-    method = integrators.get("dop853", rtol=rtol, atol=rtol * 1e-2)
-    traj = integrators.integrate(method, suite.problem_for(method), suite.state0, 0.5, 20)
-    _, summary = suite.metrics(traj.times, traj.q, traj.p)
-    steps = traj.evaluations / 12  # DOP853: 12 evaluations a step
+    steps = _steps(traj, name) if name == "dopri8" else traj.evaluations / 12  # DOP853: 12 evaluations a step
     bound = 10 * steps * (2 * rtol + rtol * 1e-2)
     assert summary["max_body_momentum_error"] <= bound and summary["max_attitude_error"] <= bound
+    if name == "dopri8":
+        assert summary["max_orthogonality_error"] < 1e-14  # R read from the normalized quaternion
 
 
 def test_projected_rk4_stays_on_so3_with_rk4s_momentum():
