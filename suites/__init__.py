@@ -71,7 +71,10 @@ def run(suite, integrators=None, h=None, steps=None, params=None, log_dir=None, 
 def converge(suite, integrator, vary: str = "h", params=None, **study):
     """A convergence study (suites.harness.runner.Study, with ``to_pandas()`` and friends): ``vary="h"``
     halves h from ``h0`` (``halvings`` times), ``vary="nodes"`` runs a spectral family over ``counts``
-    (``h``, ``n_steps``); the defaults are the suite's study settings."""
+    (``h``, ``n_steps``); the defaults are the suite's study settings.  ``executor=`` (any
+    concurrent.futures.Executor, e.g. Dask's ``client.get_executor(retries=2)``) runs each point as a task, with
+    results identical to a serial run; ``checkpoint=PATH`` writes the study's JSON after every point and
+    ``resume=PATH`` takes the points such a file holds instead of running them."""
     from suites.harness import runner
 
     return runner.converge(suite, integrator, vary, params, **study)

@@ -406,13 +406,13 @@ class Study(Tabular):
     predicted_rho: float | None
 
     def rows(self) -> list[dict]:
-        return [{**p, "error": _finite_or_none(p["error"])} for p in self.points]
+        return [_json_point(p) for p in self.points]
 
     def to_json(self) -> dict:
         return {
             "suite": self.suite.name, "params": self.suite.params, "integrator": self.integrator,
             "vary": self.vary,
-            "points": [{**p, "error": _finite_or_none(p["error"])} for p in self.points],
+            "points": [_json_point(p) for p in self.points],
             "fit": self.fit.to_json(self.expected), "predicted_rho": self.predicted_rho,
         }
 
@@ -425,11 +425,110 @@ def _point(suite: Suite, name: str, h: float, n_steps: int, log_dir=None, log_ev
     return {"error": result.metrics[suite.error_metric], "wall_time_s": result.wall_time_s, "failure": None}
 
 
+def study_point(spec: SuiteSpec, params: dict, setting: dict, name: str, h: float, n_steps: int, log_dir=None,
+                log_every=None, clear: bool = False) -> dict:
+    """One study point from the spec (an executor's unit of work: a built suite holds closures, which do not
+    pickle, so the worker builds it); ``clear`` drops the compiled steps afterwards (used once only)."""
+    point = _point(spec.build(params, **setting), name, h, n_steps, log_dir, log_every)
+    if clear:
+        clear_compiled()
+    return point
+
+
+@dataclass(frozen=True)
+class _Planned:
+    """A study point to run: its row's head (h, nodes), the integrator, its steps and its progress label."""
+
+    head: dict
+    name: str
+    n_steps: int
+    label: str
+
+
+def _resumed(path, spec: SuiteSpec, params: dict, integrator: str, vary: str, plan: list[_Planned]) -> dict:
+    """The points of a study JSON (partial or whole) that belong to this study, by their index in ``plan``;
+    ValueError when the file is not this study's (other suite, params, integrator or vary)."""
+    try:
+        doc = json.loads(Path(path).read_text())
+        found = {(p["h"], p["nodes"]): p for p in doc["points"]}
+        theirs = (doc["suite"], doc["params"], doc["integrator"], doc["vary"])
+    except (OSError, ValueError, KeyError, TypeError) as exc:
+        raise ValueError(f"--resume {path}: not a study JSON ({exc})") from None
+    ours = (spec.name, params, integrator, vary)
+    if theirs != ours:
+        raise ValueError(f"--resume {path}: a study of {theirs}, not of {ours} (suite, params, integrator, vary)")
+    done = {}
+    for i, planned in enumerate(plan):
+        p = found.get((planned.head["h"], planned.head["nodes"]))
+        if p is not None:  # JSON holds no NaN: a failed point's error is null
+            done[i] = {**planned.head, "error": float("nan") if p["error"] is None else p["error"],
+                       "wall_time_s": p["wall_time_s"], "failure": p["failure"]}
+    return done
+
+
+def _write_atomic(path, doc: dict) -> None:
+    """``doc`` as JSON at ``path`` through a temporary file beside it: an interrupt leaves the last whole file."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.partial")
+    tmp.write_text(json.dumps(doc, indent=2) + "\n")
+    os.replace(tmp, path)
+
+
+def _run_study(spec: SuiteSpec, params: dict, setting: dict, integrator: str, vary: str, plan: list[_Planned],
+               executor, progress, checkpoint, resume, log_dir, log_every) -> list[dict]:
+    """The points of ``plan`` in its order: those in ``resume`` read back, the others run here (one after the
+    other) or on ``executor`` (each point a task, progress as they finish).  With ``checkpoint`` the study's
+    JSON is rewritten after every finished point, with the points so far and no fit."""
+    done = _resumed(resume, spec, params, integrator, vary, plan) if resume else {}
+    clear = vary == "nodes"  # each node count is compiled once and never reused
+
+    def finished(i: int, point: dict) -> None:
+        done[i] = {**plan[i].head, **point}
+        if checkpoint:
+            _write_atomic(checkpoint, {"suite": spec.name, "params": params, "integrator": integrator, "vary": vary,
+                                       "points": [_json_point(done[k]) for k in sorted(done)], "fit": None,
+                                       "predicted_rho": None})
+
+    todo = [i for i in range(len(plan)) if i not in done]
+    if executor is None:
+        suite = spec.build(params, **setting)
+        for i in todo:
+            if progress:
+                progress(len(done), len(plan), plan[i].label)
+            finished(i, _point(suite, plan[i].name, plan[i].head["h"], plan[i].n_steps, log_dir, log_every))
+            if clear:
+                clear_compiled()
+    else:
+        from concurrent.futures import as_completed
+
+        futures = {executor.submit(study_point, spec, params, setting, plan[i].name, plan[i].head["h"],
+                                   plan[i].n_steps, log_dir, log_every, clear): i for i in todo}
+        for future in as_completed(futures):
+            i = futures[future]
+            try:
+                point = future.result()
+            # a lost worker (after the executor's retries) or a crash is this point's failure, not the study's
+            except Exception as exc:  # noqa: BLE001
+                point = {"error": float("nan"), "wall_time_s": None, "failure": f"{type(exc).__name__}: {exc}"}
+            finished(i, point)
+            if progress:
+                progress(len(done), len(plan), f"{plan[i].label} done")
+    return [done[i] for i in range(len(plan))]
+
+
+def _json_point(p: dict) -> dict:
+    return {**p, "error": _finite_or_none(p["error"])}
+
+
 def converge_h(spec: SuiteSpec, params: dict, name: str, h0: float | None = None, halvings: int = 6,
-               progress: Callable | None = None, log_dir=None, log_every: int | None = None) -> Study:
+               progress: Callable | None = None, log_dir=None, log_every: int | None = None, executor=None,
+               checkpoint=None, resume=None) -> Study:
     """Fixed method, h = h0 / 2^k for k = 0..halvings over the spec's span, the suite's error metric at its end.
 
-    ``h0`` defaults to the spec's choice for the method's order."""
+    ``h0`` defaults to the spec's choice for the method's order.  ``executor`` (a concurrent.futures.Executor)
+    runs the points as tasks; ``checkpoint`` (a path) is the study's JSON, written after every point; ``resume``
+    (a path) is such a JSON whose points are taken, not run."""
     if spec.converge_h is None:
         raise ValueError(f"suite {spec.name!r} has no `--vary h` study (its orders are measured on kepler).")
     if halvings < 5:
@@ -441,21 +540,21 @@ def converge_h(spec: SuiteSpec, params: dict, name: str, h0: float | None = None
         h0 = spec.converge_h.h0(order, **params)
     h0 = _checked_setting(h0, 1)[0]
     t_end = spec.converge_h.t_end
-    suite = spec.build(params)
-    points = []
+    plan = []
     for k in range(halvings + 1):
         n_steps = round(t_end / h0) * 2**k
-        h = t_end / n_steps
-        if progress:
-            progress(k, halvings + 1, f"h = {h:.4g}")
-        points.append({"h": h, "nodes": None, **_point(suite, name, h, n_steps, log_dir, log_every)})
+        plan.append(_Planned({"h": t_end / n_steps, "nodes": None}, name, n_steps, f"h = {t_end / n_steps:.4g}"))
+    points = _run_study(spec, params, {}, name, "h", plan, executor, progress, checkpoint, resume, log_dir,
+                        log_every)
     fit = _metrics.fit_order([p["h"] for p in points], [p["error"] for p in points])
-    return Study(suite, name, "h", points, fit, order, None)
+    return Study(spec.build(params), name, "h", points, fit, order, None)
 
 
 def converge_nodes(spec: SuiteSpec, params: dict, family: str, counts=None, progress: Callable | None = None,
-                   h: float | None = None, n_steps: int | None = None, log_dir=None, log_every: int | None = None) -> Study:
-    """Fixed h and steps (default: the spec's nodes study), every node count n in ``counts`` of a spectral family."""
+                   h: float | None = None, n_steps: int | None = None, log_dir=None, log_every: int | None = None,
+                   executor=None, checkpoint=None, resume=None) -> Study:
+    """Fixed h and steps (default: the spec's nodes study), every node count n in ``counts`` of a spectral family;
+    ``executor``, ``checkpoint`` and ``resume`` as in :func:`converge_h`."""
     fam = integrators.FAMILIES.get(family)
     if fam is None or not fam.varies_nodes:
         spectral = sorted(f for f, v in integrators.FAMILIES.items() if v.varies_nodes)
@@ -464,15 +563,12 @@ def converge_nodes(spec: SuiteSpec, params: dict, family: str, counts=None, prog
     h = setting.h if h is None else h
     n_steps = setting.n_steps if n_steps is None else n_steps
     counts = list(range(setting.nodes[0], setting.nodes[1] + 1) if counts is None else counts)
-    suite = spec.build(params) if h is None else spec.build(params, h=h)
-    points = []
-    for i, n in enumerate(counts):
-        if progress:
-            progress(i, len(counts), f"n = {n}")
-        point = _point(suite, f"{family}-{n}", suite.h, suite.n_steps if n_steps is None else n_steps, log_dir,
-                       log_every)
-        clear_compiled()  # each node count is compiled once and never reused
-        points.append({"h": suite.h, "nodes": int(n), **point})
+    built = {} if h is None else {"h": h}
+    suite = spec.build(params, **built)
+    steps = suite.n_steps if n_steps is None else n_steps
+    plan = [_Planned({"h": suite.h, "nodes": int(n)}, f"{family}-{n}", steps, f"n = {n}") for n in counts]
+    points = _run_study(spec, params, built, family, "nodes", plan, executor, progress, checkpoint, resume, log_dir,
+                        log_every)
     fit = _metrics.fit_rate([p["nodes"] for p in points], [p["error"] for p in points])
     rho = suite.info.get("rho")
     expected = 2 * np.log10(rho) if rho else None

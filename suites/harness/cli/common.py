@@ -11,7 +11,7 @@ import math
 import os
 import sys
 import tempfile
-from contextlib import contextmanager
+from contextlib import contextmanager, nullcontext
 from pathlib import Path
 
 from rich.console import Console
@@ -155,6 +155,55 @@ def json_parent(what: str) -> argparse.ArgumentParser:
     parent = argparse.ArgumentParser(add_help=False)
     parent.add_argument("--json", metavar="PATH", help=f"write {what} as JSON")
     return parent
+
+
+def cluster_parent() -> argparse.ArgumentParser:
+    """--workers and --scheduler: where a study's points run (default: one after the other, here)."""
+    parent = argparse.ArgumentParser(add_help=False)
+    where = parent.add_mutually_exclusive_group()
+    where.add_argument("--workers", type=int, metavar="N",
+                       help="run the points on a local Dask cluster of N worker processes, one thread each")
+    where.add_argument("--scheduler", metavar="ADDRESS",
+                       help="run the points on an existing Dask cluster, e.g. tcp://127.0.0.1:8786")
+    return parent
+
+
+# Each worker is one process with one thread: XLA's own thread pools would make N workers fight over the cores.
+WORKER_ENV = {"XLA_FLAGS": "--xla_cpu_multi_thread_eigen=false intra_op_parallelism_threads=1",
+              "OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
+# A task whose worker died is run again on another, this many times, before its point is a failed row.
+TASK_RETRIES = 2
+
+
+def cluster_executor(args):
+    """A context giving the executor of --workers or --scheduler (None without them), its cluster started or
+    reached here, so that a bad value is a UsageError before any work; the client (and a local cluster) close
+    on exit."""
+    if args.workers is None and args.scheduler is None:
+        return nullcontext()
+    if args.workers is not None and args.workers < 1:
+        raise UsageError(f"--workers must be >= 1, got {args.workers}")
+    try:
+        from distributed import Client, LocalCluster
+    except ImportError:
+        raise UsageError("--workers and --scheduler need Dask's distributed: pip install -e '.[cluster]'") from None
+
+    @contextmanager
+    def executor():
+        if args.workers is not None:
+            cluster = LocalCluster(n_workers=args.workers, threads_per_worker=1, processes=True,
+                                   dashboard_address=None, env=WORKER_ENV)
+            client = Client(cluster)
+        else:
+            cluster = nullcontext()
+            try:
+                client = Client(args.scheduler, timeout="10s")
+            except (OSError, TimeoutError, ValueError) as exc:
+                raise UsageError(f"--scheduler {args.scheduler}: cannot connect ({exc})") from None
+        with cluster, client:
+            yield client.get_executor(retries=TASK_RETRIES)
+
+    return executor()
 
 
 def compile_cache_dir() -> Path:

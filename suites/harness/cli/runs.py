@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import sys
+from pathlib import Path
 
 from rich.table import Table
 
@@ -11,6 +12,8 @@ from suites.harness.cli.common import (
     check_integrator,
     check_positive,
     check_writable,
+    cluster_executor,
+    cluster_parent,
     err,
     fmt,
     json_parent,
@@ -39,7 +42,8 @@ def register(sub) -> None:
                    help="results as tables that fit the terminal (default), one markdown table, or CSV on stdout")
     p.set_defaults(func=cmd_run)
 
-    p = sub.add_parser("converge", parents=[suite, log, json_parent("every point and the fit")],
+    p = sub.add_parser("converge", parents=[suite, log, json_parent("every point and the fit, rewritten as each point "
+                                                                    "finishes"), cluster_parent()],
                        help="convergence study in h (order) or in nodes (geometric rate)")
     p.add_argument("--integrator", required=True,
                    help="registered name; for --vary nodes a spectral family such as spectral-legendre")
@@ -50,6 +54,8 @@ def register(sub) -> None:
     p.add_argument("--h", type=float, help="step size for --vary nodes (default: the suite's nodes study)")
     p.add_argument("--steps", type=int, help="number of steps for --vary nodes (default: the suite's)")
     p.add_argument("--plot", metavar="PATH", help="write a PNG of the error curve and the predicted slope")
+    p.add_argument("--resume", metavar="PATH", help="a study's JSON (partial or whole): its points are taken, the "
+                                                    "others run; the JSON goes to --json, else back to PATH")
     p.set_defaults(func=cmd_converge)
 
 
@@ -163,14 +169,31 @@ def cmd_converge(args) -> int:
     for flag, path in (("--json", args.json), ("--plot", args.plot)):
         if path:
             check_writable(flag, path)
-    if args.vary == "nodes":
-        study = runner.converge_nodes(spec, params, args.integrator, _parse_nodes(args.nodes) if args.nodes else None,
-                                      progress=print_progress, h=args.h, n_steps=args.steps, log_dir=log_dir(args),
-                                      log_every=args.log_every)
-    else:
+    if args.resume and not Path(args.resume).is_file():
+        raise UsageError(f"--resume {args.resume}: no such file")
+    checkpoint = args.json or args.resume
+    if args.resume and not args.json:
+        check_writable("--resume", args.resume)
+    if args.vary == "h":
         check_integrator(args.integrator)
-        study = runner.converge_h(spec, params, args.integrator, args.h0, args.halvings, progress=print_progress,
-                                  log_dir=log_dir(args), log_every=args.log_every)
+    logs = log_dir(args)
+    with cluster_executor(args) as executor, progress_bars() as bars:
+        if executor is None:
+            progress = print_progress
+        else:  # the points finish in any order: a line and the bar as each does
+
+            def progress(done, total, label):
+                err.print(f"[dim][{done}/{total}] {label}[/dim]")
+                bars(f"{args.integrator} points", done, total)
+
+        study_options = {"progress": progress, "log_dir": logs, "log_every": args.log_every, "executor": executor,
+                         "checkpoint": checkpoint, "resume": args.resume}
+        if args.vary == "nodes":
+            study = runner.converge_nodes(spec, params, args.integrator,
+                                          _parse_nodes(args.nodes) if args.nodes else None, h=args.h,
+                                          n_steps=args.steps, **study_options)
+        else:
+            study = runner.converge_h(spec, params, args.integrator, args.h0, args.halvings, **study_options)
     table = Table(title=f"{study.suite.name} {study.suite.params}: {study.integrator}, vary {study.vary}")
     table.add_column("nodes" if study.vary == "nodes" else "h", justify="right")
     table.add_column(study.suite.error_metric.replace("_", " "), justify="right")
