@@ -445,7 +445,7 @@ class _Planned:
     label: str
 
 
-def _resumed(path, spec: SuiteSpec, params: dict, integrator: str, vary: str, plan: list[_Planned]) -> dict:
+def _resumed(path, suite: Suite, integrator: str, vary: str, plan: list[_Planned]) -> dict:
     """The points of a study JSON (partial or whole) that belong to this study, by their index in ``plan``;
     ValueError when the file is not this study's (other suite, params, integrator or vary)."""
     try:
@@ -454,7 +454,7 @@ def _resumed(path, spec: SuiteSpec, params: dict, integrator: str, vary: str, pl
         theirs = (doc["suite"], doc["params"], doc["integrator"], doc["vary"])
     except (OSError, ValueError, KeyError, TypeError) as exc:
         raise ValueError(f"--resume {path}: not a study JSON ({exc})") from None
-    ours = (spec.name, params, integrator, vary)
+    ours = (suite.name, json.loads(json.dumps(suite.params)), integrator, vary)  # as the file holds them
     if theirs != ours:
         raise ValueError(f"--resume {path}: a study of {theirs}, not of {ours} (suite, params, integrator, vary)")
     done = {}
@@ -476,23 +476,23 @@ def _write_atomic(path, doc: dict) -> None:
 
 
 def _run_study(spec: SuiteSpec, params: dict, setting: dict, integrator: str, vary: str, plan: list[_Planned],
-               executor, progress, checkpoint, resume, log_dir, log_every) -> list[dict]:
-    """The points of ``plan`` in its order: those in ``resume`` read back, the others run here (one after the
-    other) or on ``executor`` (each point a task, progress as they finish).  With ``checkpoint`` the study's
-    JSON is rewritten after every finished point, with the points so far and no fit."""
-    done = _resumed(resume, spec, params, integrator, vary, plan) if resume else {}
+               executor, progress, checkpoint, resume, log_dir, log_every) -> tuple[Suite, list[dict]]:
+    """The built suite and the points of ``plan`` in its order: those in ``resume`` read back, the others run
+    here (one after the other) or on ``executor`` (each point a task, progress as they finish).  With
+    ``checkpoint`` the study's JSON is rewritten after every finished point, with the points so far and no fit."""
+    suite = spec.build(params, **setting)
+    done = _resumed(resume, suite, integrator, vary, plan) if resume else {}
     clear = vary == "nodes"  # each node count is compiled once and never reused
 
     def finished(i: int, point: dict) -> None:
         done[i] = {**plan[i].head, **point}
         if checkpoint:
-            _write_atomic(checkpoint, {"suite": spec.name, "params": params, "integrator": integrator, "vary": vary,
-                                       "points": [_json_point(done[k]) for k in sorted(done)], "fit": None,
-                                       "predicted_rho": None})
+            _write_atomic(checkpoint, {"suite": suite.name, "params": suite.params, "integrator": integrator,
+                                       "vary": vary, "points": [_json_point(done[k]) for k in sorted(done)],
+                                       "fit": None, "predicted_rho": None})
 
     todo = [i for i in range(len(plan)) if i not in done]
     if executor is None:
-        suite = spec.build(params, **setting)
         for i in todo:
             if progress:
                 progress(len(done), len(plan), plan[i].label)
@@ -514,7 +514,7 @@ def _run_study(spec: SuiteSpec, params: dict, setting: dict, integrator: str, va
             finished(i, point)
             if progress:
                 progress(len(done), len(plan), f"{plan[i].label} done")
-    return [done[i] for i in range(len(plan))]
+    return suite, [done[i] for i in range(len(plan))]
 
 
 def _json_point(p: dict) -> dict:
@@ -544,10 +544,10 @@ def converge_h(spec: SuiteSpec, params: dict, name: str, h0: float | None = None
     for k in range(halvings + 1):
         n_steps = round(t_end / h0) * 2**k
         plan.append(_Planned({"h": t_end / n_steps, "nodes": None}, name, n_steps, f"h = {t_end / n_steps:.4g}"))
-    points = _run_study(spec, params, {}, name, "h", plan, executor, progress, checkpoint, resume, log_dir,
-                        log_every)
+    suite, points = _run_study(spec, params, {}, name, "h", plan, executor, progress, checkpoint, resume, log_dir,
+                               log_every)
     fit = _metrics.fit_order([p["h"] for p in points], [p["error"] for p in points])
-    return Study(spec.build(params), name, "h", points, fit, order, None)
+    return Study(suite, name, "h", points, fit, order, None)
 
 
 def converge_nodes(spec: SuiteSpec, params: dict, family: str, counts=None, progress: Callable | None = None,
@@ -567,8 +567,8 @@ def converge_nodes(spec: SuiteSpec, params: dict, family: str, counts=None, prog
     suite = spec.build(params, **built)
     steps = suite.n_steps if n_steps is None else n_steps
     plan = [_Planned({"h": suite.h, "nodes": int(n)}, f"{family}-{n}", steps, f"n = {n}") for n in counts]
-    points = _run_study(spec, params, built, family, "nodes", plan, executor, progress, checkpoint, resume, log_dir,
-                        log_every)
+    _, points = _run_study(spec, params, built, family, "nodes", plan, executor, progress, checkpoint, resume,
+                           log_dir, log_every)
     fit = _metrics.fit_rate([p["nodes"] for p in points], [p["error"] for p in points])
     rho = suite.info.get("rho")
     expected = 2 * np.log10(rho) if rho else None

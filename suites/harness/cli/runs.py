@@ -211,8 +211,8 @@ def cmd_converge(args) -> int:
               f"{len(fit.used_points)} points); "
               f"expected {fmt(study.expected) if fit.kind == 'rate' else study.expected}"
               + (f"; predicted rho = {study.predicted_rho:.4f}" if study.predicted_rho else ""))
-    if args.json:
-        write_json(args.json, study.to_json())
+    if checkpoint:
+        write_json(checkpoint, study.to_json())
     if args.plot:
         from suites.harness.plots import convergence_plot
 

@@ -1,0 +1,184 @@
+"""Studies on Dask (geomint converge --workers / --scheduler, suites.converge(executor=...)) and resumed studies:
+the same points as a serial run, bit for bit, with real clusters started (and ended, by PID) here."""
+
+import json
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+from concurrent.futures import Executor, Future
+from pathlib import Path
+
+import pytest
+
+import suites
+from suites.harness import cli
+
+pytest.importorskip("distributed")
+
+ROOT = Path(__file__).resolve().parents[1]
+# A small nodes study on Kepler: four node counts, a few steps each.
+STUDY = ["converge", "kepler", "--integrator", "spectral-legendre", "--vary", "nodes", "--nodes", "16:19",
+         "--steps", "40", "--no-log"]
+
+
+@pytest.fixture(autouse=True)
+def _in_tmp(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+
+
+def _without_timings(doc: dict) -> dict:
+    return {**doc, "points": [{k: v for k, v in p.items() if k != "wall_time_s"} for p in doc["points"]]}
+
+
+def _study_json(capsys, path: Path, *extra) -> dict:
+    code = cli.main([*STUDY, "--json", str(path), *extra])
+    err = capsys.readouterr().err
+    assert code == 0, err
+    return json.loads(path.read_text())
+
+
+@pytest.fixture(scope="module")
+def serial(tmp_path_factory):
+    """The serial study's JSON (no timings), the reference every other way of running must equal."""
+    path = tmp_path_factory.mktemp("serial") / "serial.json"
+    assert cli.main([*STUDY, "--json", str(path)]) == 0
+    doc = json.loads(path.read_text())
+    assert [p["nodes"] for p in doc["points"]] == [16, 17, 18, 19] and not any(p["failure"] for p in doc["points"])
+    return doc
+
+
+def test_local_cluster_equals_serial(capsys, tmp_path, serial):
+    doc = _study_json(capsys, tmp_path / "workers.json", "--workers", "2")
+    # the errors are functions of the final states: equal floats, not close ones
+    assert _without_timings(doc) == _without_timings(serial)
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+@pytest.fixture
+def cluster():
+    """A scheduler and two one-thread workers, each its own process (no nanny: a worker is the process we kill);
+    yields (address, worker processes); ends exactly those processes."""
+    from distributed import Client
+
+    from suites.harness.cli.common import WORKER_ENV
+
+    port = _free_port()
+    address = f"tcp://127.0.0.1:{port}"
+    env = {**os.environ, **WORKER_ENV, "PYTHONPATH": str(ROOT)}  # the workers import this checkout's geomint
+    dask = [sys.executable, "-m", "distributed.cli.dask_scheduler"]
+    started = [subprocess.Popen([*dask, "--host", "127.0.0.1", "--port", str(port), "--no-dashboard"], env=env,
+                                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)]
+    try:
+        workers = [subprocess.Popen([sys.executable, "-m", "distributed.cli.dask_worker", address, "--nthreads", "1",
+                                     "--no-nanny", "--no-dashboard"], env=env, cwd=ROOT,
+                                    stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL) for _ in range(2)]
+        started += workers
+        with Client(address, timeout="30s") as client:
+            client.wait_for_workers(2, timeout=60)
+        yield address, workers
+    finally:
+        for process in reversed(started):
+            if process.poll() is None:
+                process.terminate()
+                try:
+                    process.wait(10)
+                except subprocess.TimeoutExpired:
+                    process.kill()
+                    process.wait()
+
+
+def test_scheduler_address_equals_serial(capsys, tmp_path, serial, cluster):
+    address, _ = cluster
+    doc = _study_json(capsys, tmp_path / "scheduler.json", "--scheduler", address)
+    assert _without_timings(doc) == _without_timings(serial)
+
+
+def test_study_survives_a_killed_worker(tmp_path, serial, cluster):
+    """A worker killed once the first point is in the JSON: its tasks run again on the other one."""
+    address, workers = cluster
+    path = tmp_path / "killed.json"
+    study = subprocess.Popen([sys.executable, "-m", "suites.harness.cli", *STUDY, "--json", str(path),
+                              "--scheduler", address], cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                             text=True)
+    try:
+        deadline = time.monotonic() + 120
+        while not path.exists() and study.poll() is None and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert study.poll() is None, "the study ended before a worker could be killed"
+        assert len(json.loads(path.read_text())["points"]) < 4
+        workers[0].send_signal(signal.SIGKILL)
+        _, err = study.communicate(timeout=180)
+    finally:
+        if study.poll() is None:
+            study.kill()
+            study.wait()
+    assert study.returncode == 0, err
+    assert workers[0].wait() == -signal.SIGKILL
+    assert _without_timings(json.loads(path.read_text())) == _without_timings(serial)
+
+
+def test_resume_takes_the_finished_points(capsys, tmp_path, serial):
+    """An interrupted study (its JSON holds two of the four points, no fit) resumed: the two are read back, not
+    run (their timings are the file's), and the JSON equals the uninterrupted study's."""
+    partial = tmp_path / "partial.json"
+    points = [{**p, "wall_time_s": 123.0} for p in serial["points"][:2]]
+    partial.write_text(json.dumps({**serial, "points": points, "fit": None, "predicted_rho": None}))
+    doc = _study_json(capsys, tmp_path / "resumed.json", "--resume", str(partial))
+    assert [p["wall_time_s"] for p in doc["points"][:2]] == [123.0, 123.0]
+    assert _without_timings(doc) == _without_timings(serial)
+    # without --json the study goes back to the file it resumed
+    assert cli.main([*STUDY, "--resume", str(partial)]) == 0
+    assert _without_timings(json.loads(partial.read_text())) == _without_timings(serial)
+
+
+class _LosesPoint17(Executor):
+    """Runs each task at once, except the 17-node point's, whose future fails as a lost worker's would."""
+
+    def submit(self, fn, *args, **kwargs):
+        future = Future()
+        if args[3] == "spectral-legendre-17":
+            future.set_exception(RuntimeError("worker lost"))
+        else:
+            future.set_result(fn(*args, **kwargs))
+        return future
+
+
+def test_lost_point_is_a_failed_row(serial):
+    study = suites.converge("kepler", "spectral-legendre", vary="nodes", counts=[16, 17, 18, 19], n_steps=40,
+                            executor=_LosesPoint17())
+    assert [p["failure"] for p in study.points] == [None, "RuntimeError: worker lost", None, None]
+    kept = [p for p in study.to_json()["points"] if p["nodes"] != 17]
+    assert _without_timings({"points": kept}) == _without_timings(
+        {"points": [p for p in serial["points"] if p["nodes"] != 17]})
+
+
+@pytest.mark.parametrize(("argv", "message"), [
+    (["--workers", "0"], "--workers must be >= 1"),
+    (["--scheduler", "tcp://127.0.0.1:1"], "--scheduler tcp://127.0.0.1:1: cannot connect"),
+    (["--resume", "missing.json"], "--resume missing.json: no such file"),
+])
+def test_bad_cluster_options(capsys, argv, message):
+    assert cli.main([*STUDY, *argv]) == 2
+    err = capsys.readouterr().err
+    assert message in err and err.count("\n") == 1
+
+
+def test_workers_and_scheduler_exclude_each_other(capsys):
+    with pytest.raises(SystemExit) as exit_:
+        cli.main([*STUDY, "--workers", "2", "--scheduler", "tcp://127.0.0.1:1"])
+    assert exit_.value.code == 2 and "not allowed with argument" in capsys.readouterr().err
+
+
+def test_resume_of_another_study(capsys, tmp_path, serial):
+    other = tmp_path / "other.json"
+    other.write_text(json.dumps({**serial, "integrator": "spectral-cheb"}))
+    assert cli.main([*STUDY, "--resume", str(other)]) == 2
+    assert "not of ('kepler'" in capsys.readouterr().err
