@@ -51,9 +51,12 @@ def serial(tmp_path_factory):
 
 
 def test_local_cluster_equals_serial(capsys, tmp_path, serial):
-    doc = _study_json(capsys, tmp_path / "workers.json", "--workers", "2")
+    path = tmp_path / "workers.json"
+    argv = [a for a in STUDY if a != "--no-log"]  # with the logs, into ./logs of the study, not the workers'
+    assert cli.main([*argv, "--log", "logs", "--json", str(path), "--workers", "2"]) == 0, capsys.readouterr().err
     # the errors are functions of the final states: equal floats, not close ones
-    assert _without_timings(doc) == _without_timings(serial)
+    assert _without_timings(json.loads(path.read_text())) == _without_timings(serial)
+    assert len(list((tmp_path / "logs").glob("kepler-spectral-legendre-1[6-9]-*.mcap"))) == 4
 
 
 def _free_port() -> int:

@@ -502,8 +502,10 @@ def _run_study(spec: SuiteSpec, params: dict, setting: dict, integrator: str, va
     else:
         from concurrent.futures import as_completed
 
+        # a worker's folder is not ours: the logs go to the same absolute path (on a cluster, a shared file system)
+        logs = None if log_dir is None else str(Path(log_dir).resolve())
         futures = {executor.submit(study_point, spec, params, setting, plan[i].name, plan[i].head["h"],
-                                   plan[i].n_steps, log_dir, log_every, clear): i for i in todo}
+                                   plan[i].n_steps, logs, log_every, clear): i for i in todo}
         for future in as_completed(futures):
             i = futures[future]
             try:
