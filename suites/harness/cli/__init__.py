@@ -3,7 +3,8 @@
     geomint list [--json]
     geomint run SUITE [--integrator NAME ...] [--h H] [--steps N] [--param K=V ...] [--json PATH]
     geomint converge SUITE --integrator NAME --vary {h,nodes} [--nodes A:B] [--h0 H] [--halvings K]
-                     [--param K=V ...] [--json PATH] [--plot PATH]
+                     [--param K=V ...] [--json PATH] [--plot PATH] [--resume PATH]
+                     [--workers N | --scheduler ADDRESS]
         (run and converge also take --log DIR, --no-log, --log-every K)
     geomint work-precision SUITE [--integrator NAME ...] [--quick] [--rounds R] [--plot PATH] [--json PATH]
     geomint peers [--years Y] [--json PATH]
@@ -18,10 +19,10 @@
     geomint replay LOG.mcap
     geomint --no-compile-cache COMMAND ...   (or GEOMINT_NO_COMPILE_CACHE=1)
 
-Progress goes to stderr; tables to stdout; JSON files are written whole at the end (their schema is in
-suites/harness/runner.py and the README).  A bad input is one line on stderr and exit code 2.  JAX's
-persistent compilation cache is on in a per-user folder (suites/harness/cli/common.py), so a second
-run of the same methods skips most compilation.
+Progress goes to stderr; tables to stdout; JSON files are written whole at the end, a study's after every
+point too (their schema is in suites/harness/runner.py and the README).  A bad input is one line on stderr
+and exit code 2.  JAX's persistent compilation cache is on in a per-user folder
+(suites/harness/cli/common.py), so a second run of the same methods skips most compilation.
 """
 
 from __future__ import annotations
