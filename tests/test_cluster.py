@@ -1,5 +1,6 @@
-"""Studies on Dask (geomint converge --workers / --scheduler, suites.converge(executor=...)) and resumed studies:
-the same points as a serial run, bit for bit, with real clusters started (and ended, by PID) here."""
+"""Studies and runs on Dask (geomint converge/run --workers / --scheduler, suites.converge/run(executor=...)) and
+resumed studies: the same points and states as a serial run, bit for bit, with real clusters started (and ended,
+by PID) here."""
 
 import json
 import os
@@ -11,6 +12,7 @@ import time
 from concurrent.futures import Executor, Future
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 import suites
@@ -22,6 +24,7 @@ ROOT = Path(__file__).resolve().parents[1]
 # A small nodes study on Kepler: four node counts, a few steps each.
 STUDY = ["converge", "kepler", "--integrator", "spectral-legendre", "--vary", "nodes", "--nodes", "16:19",
          "--steps", "40", "--no-log"]
+RUN = ["run", "kepler", "--integrator", "kahan-li-8", "--integrator", "yoshida-4", "--steps", "50", "--no-log"]
 
 
 @pytest.fixture(autouse=True)
@@ -102,6 +105,30 @@ def test_scheduler_address_equals_serial(capsys, tmp_path, serial, cluster):
     address, _ = cluster
     doc = _study_json(capsys, tmp_path / "scheduler.json", "--scheduler", address)
     assert _without_timings(doc) == _without_timings(serial)
+    # geomint run: one task per integrator, the rows in the order asked for
+    docs = []
+    for where in ([], ["--scheduler", address]):
+        path = tmp_path / f"run{len(docs)}.json"
+        assert cli.main([*RUN, "--json", str(path), *where]) == 0, capsys.readouterr().err
+        docs.append([{k: v for k, v in r.items() if k not in ("wall_time_s", "compile_time_s")}
+                     for r in json.loads(path.read_text())["results"]])
+    assert docs[0] == docs[1] and [r["integrator"] for r in docs[1]] == ["kahan-li-8", "yoshida-4"]
+
+
+def test_run_on_an_executor_gives_the_same_states():
+    from distributed import Client, LocalCluster
+
+    from suites.harness.cli.common import WORKER_ENV
+
+    names, setting = ["yoshida-4", "kahan-li-8"], {"steps": 50, "params": {"e": 0.7}}
+    serial = suites.run("kepler", names, **setting)
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None,
+                      env=WORKER_ENV) as local, Client(local) as client:
+        spread = suites.run("kepler", names, executor=client.get_executor(retries=2), **setting)
+    for a, b in zip(serial, spread, strict=True):
+        assert a.integrator == b.integrator and b.error is None
+        assert np.array_equal(a.trajectory.q, b.trajectory.q) and np.array_equal(a.trajectory.p, b.trajectory.p)
+        assert a.metrics == b.metrics
 
 
 def test_study_survives_a_killed_worker(tmp_path, serial, cluster):

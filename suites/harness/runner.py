@@ -317,14 +317,45 @@ def _run_ensemble(run: Run, log_dir, progress) -> Result:
 
 
 def run_suite(suite: Suite, names=None, h=None, n_steps=None, progress: Callable | None = None,
-              log_dir=None, log_every: int | None = None) -> list[Result]:
+              log_dir=None, log_every: int | None = None, executor=None, spec: SuiteSpec | None = None,
+              params: dict | None = None) -> list[Result]:
     """Every integrator in ``names`` (default: the suite's set) on ``suite``; one log per run.
-    ``progress(name, done, total)`` follows each run."""
-    results = []
-    for name in list(names or suite.integrators):
-        step = (lambda done, total, name=name: progress(name, done, total)) if progress else None
-        results.append(run_one(suite, name, h, n_steps, log_dir=log_dir, log_every=log_every, progress=step))
+    ``progress(name, done, total)`` follows each run.  With ``executor`` (a concurrent.futures.Executor) each
+    run is a task that builds the suite from ``spec`` and ``params`` (``suite``'s own); progress is then 0 of 1
+    at the start and 1 of 1 when the run comes back."""
+    names = list(names or suite.integrators)
+    if executor is None:
+        results = []
+        for name in names:
+            step = (lambda done, total, name=name: progress(name, done, total)) if progress else None
+            results.append(run_one(suite, name, h, n_steps, log_dir=log_dir, log_every=log_every, progress=step))
+        return results
+    from concurrent.futures import as_completed
+
+    runs = [prepare(suite, name, h, n_steps) for name in names]  # a bad setting raises here, before any task
+    logs = None if log_dir is None else str(Path(log_dir).resolve())  # as in _run_study
+    futures = {executor.submit(run_point, spec, params, r.name, r.h, r.n_steps, logs, log_every): i
+               for i, r in enumerate(runs)}
+    if progress:
+        for r in runs:
+            progress(r.name, 0, 1)
+    results = [None] * len(runs)
+    for future in as_completed(futures):
+        i = futures[future]
+        try:
+            results[i] = future.result()
+        except Exception as exc:  # noqa: BLE001 -- a lost worker or a crash is this run's failed row
+            results[i] = Result(runs[i].name, runs[i].options, runs[i].h, runs[i].n_steps,
+                                error=f"{type(exc).__name__}: {exc}")
+        if progress:
+            progress(runs[i].name, 1, 1)
     return results
+
+
+def run_point(spec: SuiteSpec, params: dict, name: str, h: float, n_steps: int, log_dir=None,
+              log_every=None) -> Result:
+    """One run from the spec: an executor's unit of work, as :func:`study_point`."""
+    return run_one(spec.build(params), name, h, n_steps, log_dir=log_dir, log_every=log_every)
 
 
 def run_json(suite: Suite, results: list[Result]) -> dict:
@@ -373,11 +404,16 @@ def _suite(suite, params: dict | None, **setting) -> Suite:
     return suite
 
 
-def run(suite, integrators=None, h=None, steps=None, params=None, log_dir=None, log_every: int | None = None) -> Results:
-    """The Python API's run (``suites.run``): every integrator on the suite."""
+def run(suite, integrators=None, h=None, steps=None, params=None, log_dir=None, log_every: int | None = None,
+        executor=None) -> Results:
+    """The Python API's run (``suites.run``): every integrator on the suite, on ``executor`` if given."""
     built = _suite(suite, params)
     names = [integrators] if isinstance(integrators, str) else integrators
-    return Results(built, run_suite(built, names, h, steps, log_dir=log_dir, log_every=log_every))
+    spec = suites.spec(suite) if isinstance(suite, str) else suite
+    if executor is not None and not isinstance(spec, SuiteSpec):
+        raise TypeError("`suite` must be a suite name or a SuiteSpec with an executor: each task builds the suite.")
+    return Results(built, run_suite(built, names, h, steps, log_dir=log_dir, log_every=log_every, executor=executor,
+                                    spec=spec, params=params))
 
 
 def converge(suite, integrator: str, vary: str = "h", params=None, **study) -> Study:

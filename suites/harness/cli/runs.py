@@ -33,7 +33,7 @@ _BODY_ERRORS = ("error", "integrator_error", "model_error")
 
 def register(sub) -> None:
     suite, log = suite_parent(), log_parent()
-    p = sub.add_parser("run", parents=[suite, log, json_parent("the results")],
+    p = sub.add_parser("run", parents=[suite, log, json_parent("the results"), cluster_parent()],
                        help="run a suite and print a results table")
     p.add_argument("--integrator", action="append", help="registered name; repeat for several (default: suite's set)")
     p.add_argument("--h", type=float, help="step size (default: the suite's)")
@@ -64,7 +64,8 @@ def cmd_run(args) -> int:
     from suites.harness import runner
 
     spec = suite_spec(args.suite)
-    suite = spec.build(suite_params(spec, args.param))
+    params = suite_params(spec, args.param)
+    suite = spec.build(params)
     check_positive("--h", args.h)
     check_positive("--steps", args.steps, int)
     for name in args.integrator or []:
@@ -73,9 +74,11 @@ def cmd_run(args) -> int:
         runner.prepare(suite, name, args.h, args.steps)
     if args.json:
         check_writable("--json", args.json)
-    with progress_bars() as progress:
+    logs = log_dir(args)
+    with cluster_executor(args) as executor, progress_bars() as progress:
         results = runner.Results(suite, runner.run_suite(suite, args.integrator, args.h, args.steps, progress=progress,
-                                                         log_dir=log_dir(args), log_every=args.log_every))
+                                                         log_dir=logs, log_every=args.log_every, executor=executor,
+                                                         spec=spec, params=params))
     if args.format == "csv":
         results.write_csv(sys.stdout)
     else:
