@@ -330,26 +330,37 @@ def run_suite(suite: Suite, names=None, h=None, n_steps=None, progress: Callable
             step = (lambda done, total, name=name: progress(name, done, total)) if progress else None
             results.append(run_one(suite, name, h, n_steps, log_dir=log_dir, log_every=log_every, progress=step))
         return results
-    from concurrent.futures import as_completed
-
     runs = [prepare(suite, name, h, n_steps) for name in names]  # a bad setting raises here, before any task
-    logs = None if log_dir is None else str(Path(log_dir).resolve())  # as in _run_study
-    futures = {executor.submit(run_point, spec, params, r.name, r.h, r.n_steps, logs, log_every): i
-               for i, r in enumerate(runs)}
     if progress:
         for r in runs:
             progress(r.name, 0, 1)
     results = [None] * len(runs)
-    for future in as_completed(futures):
-        i = futures[future]
-        try:
-            results[i] = future.result()
-        except Exception as exc:  # noqa: BLE001 -- a lost worker or a crash is this run's failed row
-            results[i] = Result(runs[i].name, runs[i].options, runs[i].h, runs[i].n_steps,
-                                error=f"{type(exc).__name__}: {exc}")
+    calls = {i: (spec, params, r.name, r.h, r.n_steps, _for_workers(log_dir), log_every) for i, r in enumerate(runs)}
+    for i, result, failure in _tasks(executor, run_point, calls):
+        results[i] = result or Result(runs[i].name, runs[i].options, runs[i].h, runs[i].n_steps, error=failure)
         if progress:
             progress(runs[i].name, 1, 1)
     return results
+
+
+def _tasks(executor, fn, calls: dict):
+    """``fn(*args)`` for each ``calls`` key -> args on ``executor``, yielded as they finish: (key, result, None),
+    or (key, None, why) for a task that raised (a lost worker after the executor's retries, a crash: that
+    row's failure, not the whole run's)."""
+    from concurrent.futures import as_completed
+
+    futures = {executor.submit(fn, *args): key for key, args in calls.items()}
+    for future in as_completed(futures):
+        try:
+            yield futures[future], future.result(), None
+        except Exception as exc:  # noqa: BLE001 -- see the docstring
+            yield futures[future], None, f"{type(exc).__name__}: {exc}"
+
+
+def _for_workers(log_dir) -> str | None:
+    """The log folder as an absolute path: a worker's working folder need not be ours (on a cluster of several
+    machines, the logs need a shared file system)."""
+    return None if log_dir is None else str(Path(log_dir).resolve())
 
 
 def run_point(spec: SuiteSpec, params: dict, name: str, h: float, n_steps: int, log_dir=None,
@@ -536,20 +547,10 @@ def _run_study(spec: SuiteSpec, params: dict, setting: dict, integrator: str, va
             if clear:
                 clear_compiled()
     else:
-        from concurrent.futures import as_completed
-
-        # a worker's folder is not ours: the logs go to the same absolute path (on a cluster, a shared file system)
-        logs = None if log_dir is None else str(Path(log_dir).resolve())
-        futures = {executor.submit(study_point, spec, params, setting, plan[i].name, plan[i].head["h"],
-                                   plan[i].n_steps, logs, log_every, clear): i for i in todo}
-        for future in as_completed(futures):
-            i = futures[future]
-            try:
-                point = future.result()
-            # a lost worker (after the executor's retries) or a crash is this point's failure, not the study's
-            except Exception as exc:  # noqa: BLE001
-                point = {"error": float("nan"), "wall_time_s": None, "failure": f"{type(exc).__name__}: {exc}"}
-            finished(i, point)
+        calls = {i: (spec, params, setting, plan[i].name, plan[i].head["h"], plan[i].n_steps, _for_workers(log_dir),
+                     log_every, clear) for i in todo}
+        for i, point, failure in _tasks(executor, study_point, calls):
+            finished(i, point or {"error": float("nan"), "wall_time_s": None, "failure": failure})
             if progress:
                 progress(len(done), len(plan), f"{plan[i].label} done")
     return suite, [done[i] for i in range(len(plan))]
