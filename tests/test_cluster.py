@@ -212,3 +212,20 @@ def test_resume_of_another_study(capsys, tmp_path, serial):
     other.write_text(json.dumps({**serial, "integrator": "spectral-cheb"}))
     assert cli.main([*STUDY, "--resume", str(other)]) == 2
     assert "not of ('kepler'" in capsys.readouterr().err
+
+
+def test_no_cluster_for_a_study_with_nothing_to_run(capsys, monkeypatch, tmp_path, serial):
+    """The cluster starts with the first task: a refused study, or one whose points are all resumed, starts none."""
+    import distributed
+
+    def no_cluster(*args, **kwargs):
+        raise AssertionError("a cluster was started")
+
+    monkeypatch.setattr(distributed, "LocalCluster", no_cluster)
+    assert cli.main(["converge", "kepler", "--integrator", "rk4", "--vary", "nodes", "--workers", "2"]) == 2
+    err = capsys.readouterr().err
+    assert "needs a spectral family" in err and err.count("\n") == 1  # one line: no progress bar was drawn
+    whole = tmp_path / "whole.json"
+    whole.write_text(json.dumps(serial))
+    assert cli.main([*STUDY, "--resume", str(whole), "--workers", "2"]) == 0, capsys.readouterr().err
+    assert _without_timings(json.loads(whole.read_text())) == _without_timings(serial)

@@ -11,7 +11,8 @@ import math
 import os
 import sys
 import tempfile
-from contextlib import contextmanager, nullcontext
+from concurrent.futures import Executor
+from contextlib import ExitStack, contextmanager, nullcontext
 from pathlib import Path
 
 from rich.console import Console
@@ -175,10 +176,23 @@ WORKER_ENV = {"XLA_FLAGS": "--xla_cpu_multi_thread_eigen=false intra_op_parallel
 TASK_RETRIES = 2
 
 
+class _Deferred(Executor):
+    """An executor whose cluster is started (or reached) by its first task: whatever the study checks before
+    running anything (the family, the settings, a --resume file) is refused without a cluster, and a study
+    whose points are all resumed starts none."""
+
+    def __init__(self, start):
+        self._start, self._executor = start, None
+
+    def submit(self, fn, /, *args, **kwargs):
+        if self._executor is None:
+            self._executor = self._start()
+        return self._executor.submit(fn, *args, **kwargs)
+
+
 def cluster_executor(args):
-    """A context giving the executor of --workers or --scheduler (None without them), its cluster started or
-    reached here, so that a bad value is a UsageError before any work; the client (and a local cluster) close
-    on exit."""
+    """A context giving the executor of --workers or --scheduler (None without them); the client (and a local
+    cluster) close on exit.  A bad value is a UsageError before any point runs."""
     if args.workers is None and args.scheduler is None:
         return nullcontext()
     if args.workers is not None and args.workers < 1:
@@ -190,18 +204,21 @@ def cluster_executor(args):
 
     @contextmanager
     def executor():
-        if args.workers is not None:
-            cluster = LocalCluster(n_workers=args.workers, threads_per_worker=1, processes=True,
-                                   dashboard_address=None, env=WORKER_ENV)
-            client = Client(cluster)
-        else:
-            cluster = nullcontext()
-            try:
-                client = Client(args.scheduler, timeout="10s")
-            except (OSError, TimeoutError, ValueError) as exc:
-                raise UsageError(f"--scheduler {args.scheduler}: cannot connect ({exc})") from None
-        with cluster, client:
-            yield client.get_executor(retries=TASK_RETRIES)
+        with ExitStack() as opened:
+            def start():
+                if args.workers is not None:
+                    cluster = opened.enter_context(LocalCluster(n_workers=args.workers, threads_per_worker=1,
+                                                                processes=True, dashboard_address=None,
+                                                                env=WORKER_ENV))
+                    client = opened.enter_context(Client(cluster))
+                else:
+                    try:
+                        client = opened.enter_context(Client(args.scheduler, timeout="10s"))
+                    except (OSError, TimeoutError, ValueError) as exc:
+                        raise UsageError(f"--scheduler {args.scheduler}: cannot connect ({exc})") from None
+                return client.get_executor(retries=TASK_RETRIES)
+
+            yield _Deferred(start)
 
     return executor()
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import sys
+from contextlib import ExitStack
 from pathlib import Path
 
 from rich.table import Table
@@ -180,14 +181,16 @@ def cmd_converge(args) -> int:
     if args.vary == "h":
         check_integrator(args.integrator)
     logs = log_dir(args)
-    with cluster_executor(args) as executor, progress_bars() as bars:
-        if executor is None:
-            progress = print_progress
-        else:  # the points finish in any order: a line and the bar as each does
+    with ExitStack() as opened:
+        executor = opened.enter_context(cluster_executor(args))
+        progress, bars = print_progress, []
+        if executor is not None:  # the points finish in any order: a line and the bar as each does
 
             def progress(done, total, label):
+                if not bars:  # drawn from the first finished point: a refused study prints its one line alone
+                    bars.append(opened.enter_context(progress_bars()))
                 err.print(f"[dim][{done}/{total}] {label}[/dim]")
-                bars(f"{args.integrator} points", done, total)
+                bars[0](f"{args.integrator} points", done, total)
 
         study_options = {"progress": progress, "log_dir": logs, "log_every": args.log_every, "executor": executor,
                          "checkpoint": checkpoint, "resume": args.resume}
