@@ -191,12 +191,13 @@ def test_lost_point_is_a_failed_row(serial):
 
 
 @pytest.mark.parametrize(("argv", "message"), [
-    (["--workers", "0"], "--workers must be >= 1"),
-    (["--scheduler", "tcp://127.0.0.1:1"], "--scheduler tcp://127.0.0.1:1: cannot connect"),
-    (["--resume", "missing.json"], "--resume missing.json: no such file"),
+    ([*STUDY, "--workers", "0"], "--workers must be >= 1"),
+    ([*STUDY, "--scheduler", "tcp://127.0.0.1:1"], "--scheduler tcp://127.0.0.1:1: cannot connect"),
+    ([*RUN, "--scheduler", "tcp://127.0.0.1:1"], "--scheduler tcp://127.0.0.1:1: cannot connect"),
+    ([*STUDY, "--resume", "missing.json"], "--resume missing.json: no such file"),
 ])
 def test_bad_cluster_options(capsys, argv, message):
-    assert cli.main([*STUDY, *argv]) == 2
+    assert cli.main(argv) == 2
     err = capsys.readouterr().err
     assert message in err and err.count("\n") == 1
 

@@ -321,8 +321,8 @@ def run_suite(suite: Suite, names=None, h=None, n_steps=None, progress: Callable
               params: dict | None = None) -> list[Result]:
     """Every integrator in ``names`` (default: the suite's set) on ``suite``; one log per run.
     ``progress(name, done, total)`` follows each run.  With ``executor`` (a concurrent.futures.Executor) each
-    run is a task that builds the suite from ``spec`` and ``params`` (``suite``'s own); progress is then 0 of 1
-    at the start and 1 of 1 when the run comes back."""
+    run is a task that builds the suite from ``spec`` and ``params`` (``suite``'s own); progress then counts
+    the runs come back, as ``progress("N runs", done, N)``."""
     names = list(names or suite.integrators)
     if executor is None:
         results = []
@@ -331,15 +331,12 @@ def run_suite(suite: Suite, names=None, h=None, n_steps=None, progress: Callable
             results.append(run_one(suite, name, h, n_steps, log_dir=log_dir, log_every=log_every, progress=step))
         return results
     runs = [prepare(suite, name, h, n_steps) for name in names]  # a bad setting raises here, before any task
-    if progress:
-        for r in runs:
-            progress(r.name, 0, 1)
     results = [None] * len(runs)
     calls = {i: (spec, params, r.name, r.h, r.n_steps, _for_workers(log_dir), log_every) for i, r in enumerate(runs)}
-    for i, result, failure in _tasks(executor, run_point, calls):
+    for n, (i, result, failure) in enumerate(_tasks(executor, run_point, calls)):
         results[i] = result or Result(runs[i].name, runs[i].options, runs[i].h, runs[i].n_steps, error=failure)
         if progress:
-            progress(runs[i].name, 1, 1)
+            progress(f"{len(runs)} runs", n + 1, len(runs))
     return results
 
 

@@ -82,16 +82,19 @@ def print_progress(i: int, total: int, label: str) -> None:
 
 @contextmanager
 def progress_bars():
-    """progress(name, done, total) drawing one transient bar per integrator on stderr, with the time left."""
+    """progress(name, done, total) drawing one transient bar per integrator on stderr, with the time left; the
+    bars are drawn from the first call, so that an error before it stays one line."""
     columns = (TextColumn("{task.description}"), BarColumn(), TextColumn("{task.completed}/{task.total}"),
                TimeElapsedColumn(), TimeRemainingColumn())
-    with Progress(*columns, console=err, transient=True) as bars:
-        tasks = {}
+    with ExitStack() as opened:
+        bars, tasks = [], {}
 
         def progress(name, done, total):
+            if not bars:
+                bars.append(opened.enter_context(Progress(*columns, console=err, transient=True)))
             if name not in tasks:
-                tasks[name] = bars.add_task(name, total=total)
-            bars.update(tasks[name], completed=done, total=total)
+                tasks[name] = bars[0].add_task(name, total=total)
+            bars[0].update(tasks[name], completed=done, total=total)
 
         yield progress
 

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import sys
-from contextlib import ExitStack
 from pathlib import Path
 
 from rich.table import Table
@@ -181,16 +180,13 @@ def cmd_converge(args) -> int:
     if args.vary == "h":
         check_integrator(args.integrator)
     logs = log_dir(args)
-    with ExitStack() as opened:
-        executor = opened.enter_context(cluster_executor(args))
-        progress, bars = print_progress, []
+    with cluster_executor(args) as executor, progress_bars() as bars:
+        progress = print_progress
         if executor is not None:  # the points finish in any order: a line and the bar as each does
 
             def progress(done, total, label):
-                if not bars:  # drawn from the first finished point: a refused study prints its one line alone
-                    bars.append(opened.enter_context(progress_bars()))
                 err.print(f"[dim][{done}/{total}] {label}[/dim]")
-                bars[0](f"{args.integrator} points", done, total)
+                bars(f"{args.integrator} points", done, total)
 
         study_options = {"progress": progress, "log_dir": logs, "log_every": args.log_every, "executor": executor,
                          "checkpoint": checkpoint, "resume": args.resume}
