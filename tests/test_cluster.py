@@ -230,3 +230,16 @@ def test_no_cluster_for_a_study_with_nothing_to_run(capsys, monkeypatch, tmp_pat
     whole.write_text(json.dumps(serial))
     assert cli.main([*STUDY, "--resume", str(whole), "--workers", "2"]) == 0, capsys.readouterr().err
     assert _without_timings(json.loads(whole.read_text())) == _without_timings(serial)
+
+
+def test_h_study_on_an_executor_equals_serial(tmp_path):
+    """--vary h through the same tasks (any concurrent.futures executor); its checkpoint ends as the study's JSON."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    serial = suites.converge("kepler", "yoshida-4", vary="h", halvings=5)
+    with ThreadPoolExecutor(2) as pool:
+        spread = suites.converge("kepler", "yoshida-4", vary="h", halvings=5, executor=pool,
+                                 checkpoint=tmp_path / "h.json")
+    assert _without_timings(spread.to_json()) == _without_timings(serial.to_json())
+    written = json.loads((tmp_path / "h.json").read_text())
+    assert _without_timings(written) == _without_timings(json.loads(json.dumps(serial.to_json())))

@@ -553,6 +553,13 @@ def _run_study(spec: SuiteSpec, params: dict, setting: dict, integrator: str, va
     return suite, [done[i] for i in range(len(plan))]
 
 
+def _finished(study: Study, checkpoint) -> Study:
+    """The study, its JSON at ``checkpoint`` now whole (with the fit)."""
+    if checkpoint:
+        _write_atomic(checkpoint, study.to_json())
+    return study
+
+
 def _json_point(p: dict) -> dict:
     return {**p, "error": _finite_or_none(p["error"])}
 
@@ -563,7 +570,7 @@ def converge_h(spec: SuiteSpec, params: dict, name: str, h0: float | None = None
     """Fixed method, h = h0 / 2^k for k = 0..halvings over the spec's span, the suite's error metric at its end.
 
     ``h0`` defaults to the spec's choice for the method's order.  ``executor`` (a concurrent.futures.Executor)
-    runs the points as tasks; ``checkpoint`` (a path) is the study's JSON, written after every point; ``resume``
+    runs the points as tasks; ``checkpoint`` (a path) is the study's JSON, written after every point and whole at the end; ``resume``
     (a path) is such a JSON whose points are taken, not run."""
     if spec.converge_h is None:
         raise ValueError(f"suite {spec.name!r} has no `--vary h` study (its orders are measured on kepler).")
@@ -583,7 +590,7 @@ def converge_h(spec: SuiteSpec, params: dict, name: str, h0: float | None = None
     suite, points = _run_study(spec, params, {}, name, "h", plan, executor, progress, checkpoint, resume, log_dir,
                                log_every)
     fit = _metrics.fit_order([p["h"] for p in points], [p["error"] for p in points])
-    return Study(suite, name, "h", points, fit, order, None)
+    return _finished(Study(suite, name, "h", points, fit, order, None), checkpoint)
 
 
 def converge_nodes(spec: SuiteSpec, params: dict, family: str, counts=None, progress: Callable | None = None,
@@ -608,7 +615,7 @@ def converge_nodes(spec: SuiteSpec, params: dict, family: str, counts=None, prog
     fit = _metrics.fit_rate([p["nodes"] for p in points], [p["error"] for p in points])
     rho = suite.info.get("rho")
     expected = 2 * np.log10(rho) if rho else None
-    return Study(suite, family, "nodes", points, fit, expected, rho)
+    return _finished(Study(suite, family, "nodes", points, fit, expected, rho), checkpoint)
 
 
 @dataclass

@@ -213,8 +213,8 @@ def cmd_converge(args) -> int:
               f"{len(fit.used_points)} points); "
               f"expected {fmt(study.expected) if fit.kind == 'rate' else study.expected}"
               + (f"; predicted rho = {study.predicted_rho:.4f}" if study.predicted_rho else ""))
-    if checkpoint:
-        write_json(checkpoint, study.to_json())
+    if checkpoint:  # the runner wrote it whole
+        err.print(f"wrote {checkpoint}")
     if args.plot:
         from suites.harness.plots import convergence_plot
 
