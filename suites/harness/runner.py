@@ -334,7 +334,8 @@ def run_suite(suite: Suite, names=None, h=None, n_steps=None, progress: Callable
     results = [None] * len(runs)
     calls = {i: (spec, params, r.name, r.h, r.n_steps, _for_workers(log_dir), log_every) for i, r in enumerate(runs)}
     for n, (i, result, failure) in enumerate(_tasks(executor, run_point, calls)):
-        results[i] = result or Result(runs[i].name, runs[i].options, runs[i].h, runs[i].n_steps, error=failure)
+        results[i] = result if failure is None else Result(runs[i].name, runs[i].options, runs[i].h,
+                                                           runs[i].n_steps, error=failure)
         if progress:
             progress(f"{len(runs)} runs", n + 1, len(runs))
     return results
@@ -547,7 +548,7 @@ def _run_study(spec: SuiteSpec, params: dict, setting: dict, integrator: str, va
         calls = {i: (spec, params, setting, plan[i].name, plan[i].head["h"], plan[i].n_steps, _for_workers(log_dir),
                      log_every, clear) for i in todo}
         for i, point, failure in _tasks(executor, study_point, calls):
-            finished(i, point or {"error": float("nan"), "wall_time_s": None, "failure": failure})
+            finished(i, point if failure is None else {"error": float("nan"), "wall_time_s": None, "failure": failure})
             if progress:
                 progress(len(done), len(plan), f"{plan[i].label} done")
     return suite, [done[i] for i in range(len(plan))]
@@ -570,8 +571,8 @@ def converge_h(spec: SuiteSpec, params: dict, name: str, h0: float | None = None
     """Fixed method, h = h0 / 2^k for k = 0..halvings over the spec's span, the suite's error metric at its end.
 
     ``h0`` defaults to the spec's choice for the method's order.  ``executor`` (a concurrent.futures.Executor)
-    runs the points as tasks; ``checkpoint`` (a path) is the study's JSON, written after every point and whole at the end; ``resume``
-    (a path) is such a JSON whose points are taken, not run."""
+    runs the points as tasks; ``checkpoint`` (a path) is the study's JSON, written after every point and whole
+    at the end; ``resume`` (a path) is such a JSON whose points are taken, not run."""
     if spec.converge_h is None:
         raise ValueError(f"suite {spec.name!r} has no `--vary h` study (its orders are measured on kepler).")
     if halvings < 5:
