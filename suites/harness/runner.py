@@ -317,14 +317,54 @@ def _run_ensemble(run: Run, log_dir, progress) -> Result:
 
 
 def run_suite(suite: Suite, names=None, h=None, n_steps=None, progress: Callable | None = None,
-              log_dir=None, log_every: int | None = None) -> list[Result]:
+              log_dir=None, log_every: int | None = None, executor=None, spec: SuiteSpec | None = None,
+              params: dict | None = None) -> list[Result]:
     """Every integrator in ``names`` (default: the suite's set) on ``suite``; one log per run.
-    ``progress(name, done, total)`` follows each run."""
-    results = []
-    for name in list(names or suite.integrators):
-        step = (lambda done, total, name=name: progress(name, done, total)) if progress else None
-        results.append(run_one(suite, name, h, n_steps, log_dir=log_dir, log_every=log_every, progress=step))
+    ``progress(name, done, total)`` follows each run.  With ``executor`` (a concurrent.futures.Executor) each
+    run is a task that builds the suite from ``spec`` and ``params`` (``suite``'s own); progress then counts
+    the runs come back, as ``progress("N runs", done, N)``."""
+    names = list(names or suite.integrators)
+    if executor is None:
+        results = []
+        for name in names:
+            step = (lambda done, total, name=name: progress(name, done, total)) if progress else None
+            results.append(run_one(suite, name, h, n_steps, log_dir=log_dir, log_every=log_every, progress=step))
+        return results
+    runs = [prepare(suite, name, h, n_steps) for name in names]  # a bad setting raises here, before any task
+    results = [None] * len(runs)
+    calls = {i: (spec, params, r.name, r.h, r.n_steps, _for_workers(log_dir), log_every) for i, r in enumerate(runs)}
+    for n, (i, result, failure) in enumerate(_tasks(executor, run_point, calls)):
+        results[i] = result if failure is None else Result(runs[i].name, runs[i].options, runs[i].h,
+                                                           runs[i].n_steps, error=failure)
+        if progress:
+            progress(f"{len(runs)} runs", n + 1, len(runs))
     return results
+
+
+def _tasks(executor, fn, calls: dict):
+    """``fn(*args)`` for each ``calls`` key -> args on ``executor``, yielded as they finish: (key, result, None),
+    or (key, None, why) for a task that raised (a lost worker after the executor's retries, a crash: that
+    row's failure, not the whole run's)."""
+    from concurrent.futures import as_completed
+
+    futures = {executor.submit(fn, *args): key for key, args in calls.items()}
+    for future in as_completed(futures):
+        try:
+            yield futures[future], future.result(), None
+        except Exception as exc:  # noqa: BLE001 -- see the docstring
+            yield futures[future], None, f"{type(exc).__name__}: {exc}"
+
+
+def _for_workers(log_dir) -> str | None:
+    """The log folder as an absolute path: a worker's working folder need not be ours (on a cluster of several
+    machines, the logs need a shared file system)."""
+    return None if log_dir is None else str(Path(log_dir).resolve())
+
+
+def run_point(spec: SuiteSpec, params: dict, name: str, h: float, n_steps: int, log_dir=None,
+              log_every=None) -> Result:
+    """One run from the spec: an executor's unit of work, as :func:`study_point`."""
+    return run_one(spec.build(params), name, h, n_steps, log_dir=log_dir, log_every=log_every)
 
 
 def run_json(suite: Suite, results: list[Result]) -> dict:
@@ -373,11 +413,16 @@ def _suite(suite, params: dict | None, **setting) -> Suite:
     return suite
 
 
-def run(suite, integrators=None, h=None, steps=None, params=None, log_dir=None, log_every: int | None = None) -> Results:
-    """The Python API's run (``suites.run``): every integrator on the suite."""
+def run(suite, integrators=None, h=None, steps=None, params=None, log_dir=None, log_every: int | None = None,
+        executor=None) -> Results:
+    """The Python API's run (``suites.run``): every integrator on the suite, on ``executor`` if given."""
     built = _suite(suite, params)
     names = [integrators] if isinstance(integrators, str) else integrators
-    return Results(built, run_suite(built, names, h, steps, log_dir=log_dir, log_every=log_every))
+    spec = suites.spec(suite) if isinstance(suite, str) else suite
+    if executor is not None and not isinstance(spec, SuiteSpec):
+        raise TypeError("`suite` must be a suite name or a SuiteSpec with an executor: each task builds the suite.")
+    return Results(built, run_suite(built, names, h, steps, log_dir=log_dir, log_every=log_every, executor=executor,
+                                    spec=spec, params=params))
 
 
 def converge(suite, integrator: str, vary: str = "h", params=None, **study) -> Study:
@@ -406,13 +451,13 @@ class Study(Tabular):
     predicted_rho: float | None
 
     def rows(self) -> list[dict]:
-        return [{**p, "error": _finite_or_none(p["error"])} for p in self.points]
+        return [_json_point(p) for p in self.points]
 
     def to_json(self) -> dict:
         return {
             "suite": self.suite.name, "params": self.suite.params, "integrator": self.integrator,
             "vary": self.vary,
-            "points": [{**p, "error": _finite_or_none(p["error"])} for p in self.points],
+            "points": [_json_point(p) for p in self.points],
             "fit": self.fit.to_json(self.expected), "predicted_rho": self.predicted_rho,
         }
 
@@ -425,11 +470,109 @@ def _point(suite: Suite, name: str, h: float, n_steps: int, log_dir=None, log_ev
     return {"error": result.metrics[suite.error_metric], "wall_time_s": result.wall_time_s, "failure": None}
 
 
+def study_point(spec: SuiteSpec, params: dict, setting: dict, name: str, h: float, n_steps: int, log_dir=None,
+                log_every=None, clear: bool = False) -> dict:
+    """One study point from the spec (an executor's unit of work: a built suite holds closures, which do not
+    pickle, so the worker builds it); ``clear`` drops the compiled steps afterwards (used once only)."""
+    point = _point(spec.build(params, **setting), name, h, n_steps, log_dir, log_every)
+    if clear:
+        clear_compiled()
+    return point
+
+
+@dataclass(frozen=True)
+class _Planned:
+    """A study point to run: its row's head (h, nodes), the integrator, its steps and its progress label."""
+
+    head: dict
+    name: str
+    n_steps: int
+    label: str
+
+
+def _resumed(path, suite: Suite, integrator: str, vary: str, plan: list[_Planned]) -> dict:
+    """The points of a study JSON (partial or whole) that belong to this study, by their index in ``plan``;
+    ValueError when the file is not this study's (other suite, params, integrator or vary)."""
+    try:
+        doc = json.loads(Path(path).read_text())
+        found = {(p["h"], p["nodes"]): p for p in doc["points"]}
+        theirs = (doc["suite"], doc["params"], doc["integrator"], doc["vary"])
+    except (OSError, ValueError, KeyError, TypeError) as exc:
+        raise ValueError(f"--resume {path}: not a study JSON ({exc})") from None
+    ours = (suite.name, json.loads(json.dumps(suite.params)), integrator, vary)  # as the file holds them
+    if theirs != ours:
+        raise ValueError(f"--resume {path}: a study of {theirs}, not of {ours} (suite, params, integrator, vary)")
+    done = {}
+    for i, planned in enumerate(plan):
+        p = found.get((planned.head["h"], planned.head["nodes"]))
+        if p is not None:  # JSON holds no NaN: a failed point's error is null
+            done[i] = {**planned.head, "error": float("nan") if p["error"] is None else p["error"],
+                       "wall_time_s": p["wall_time_s"], "failure": p["failure"]}
+    return done
+
+
+def _write_atomic(path, doc: dict) -> None:
+    """``doc`` as JSON at ``path`` through a temporary file beside it: an interrupt leaves the last whole file."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.partial")
+    tmp.write_text(json.dumps(doc, indent=2) + "\n")
+    os.replace(tmp, path)
+
+
+def _run_study(spec: SuiteSpec, params: dict, setting: dict, integrator: str, vary: str, plan: list[_Planned],
+               executor, progress, checkpoint, resume, log_dir, log_every) -> tuple[Suite, list[dict]]:
+    """The built suite and the points of ``plan`` in its order: those in ``resume`` read back, the others run
+    here (one after the other) or on ``executor`` (each point a task, progress as they finish).  With
+    ``checkpoint`` the study's JSON is rewritten after every finished point, with the points so far and no fit."""
+    suite = spec.build(params, **setting)
+    done = _resumed(resume, suite, integrator, vary, plan) if resume else {}
+    clear = vary == "nodes"  # each node count is compiled once and never reused
+
+    def finished(i: int, point: dict) -> None:
+        done[i] = {**plan[i].head, **point}
+        if checkpoint:
+            _write_atomic(checkpoint, {"suite": suite.name, "params": suite.params, "integrator": integrator,
+                                       "vary": vary, "points": [_json_point(done[k]) for k in sorted(done)],
+                                       "fit": None, "predicted_rho": None})
+
+    todo = [i for i in range(len(plan)) if i not in done]
+    if executor is None:
+        for i in todo:
+            if progress:
+                progress(len(done), len(plan), plan[i].label)
+            finished(i, _point(suite, plan[i].name, plan[i].head["h"], plan[i].n_steps, log_dir, log_every))
+            if clear:
+                clear_compiled()
+    else:
+        calls = {i: (spec, params, setting, plan[i].name, plan[i].head["h"], plan[i].n_steps, _for_workers(log_dir),
+                     log_every, clear) for i in todo}
+        for i, point, failure in _tasks(executor, study_point, calls):
+            finished(i, point if failure is None else {"error": float("nan"), "wall_time_s": None, "failure": failure})
+            if progress:
+                progress(len(done), len(plan), f"{plan[i].label} done")
+    return suite, [done[i] for i in range(len(plan))]
+
+
+def _finished(study: Study, checkpoint) -> Study:
+    """The study, its JSON at ``checkpoint`` now whole (with the fit)."""
+    if checkpoint:
+        _write_atomic(checkpoint, study.to_json())
+    return study
+
+
+def _json_point(p: dict) -> dict:
+    return {**p, "error": _finite_or_none(p["error"])}
+
+
 def converge_h(spec: SuiteSpec, params: dict, name: str, h0: float | None = None, halvings: int = 6,
-               progress: Callable | None = None, log_dir=None, log_every: int | None = None) -> Study:
+               progress: Callable | None = None, log_dir=None, log_every: int | None = None, executor=None,
+               checkpoint=None, resume=None) -> Study:
     """Fixed method, h = h0 / 2^k for k = 0..halvings over the spec's span, the suite's error metric at its end.
 
-    ``h0`` defaults to the spec's choice for the method's order."""
+    ``h0`` defaults to the spec's choice for the method's order.  ``executor`` (a concurrent.futures.Executor)
+    runs the points as tasks; ``checkpoint`` (a path) is the study's JSON, written after every point and whole
+    at the end; ``resume`` (a path) is such a JSON whose points are taken, not run."""
     if spec.converge_h is None:
         raise ValueError(f"suite {spec.name!r} has no `--vary h` study (its orders are measured on kepler).")
     if halvings < 5:
@@ -441,21 +584,21 @@ def converge_h(spec: SuiteSpec, params: dict, name: str, h0: float | None = None
         h0 = spec.converge_h.h0(order, **params)
     h0 = _checked_setting(h0, 1)[0]
     t_end = spec.converge_h.t_end
-    suite = spec.build(params)
-    points = []
+    plan = []
     for k in range(halvings + 1):
         n_steps = round(t_end / h0) * 2**k
-        h = t_end / n_steps
-        if progress:
-            progress(k, halvings + 1, f"h = {h:.4g}")
-        points.append({"h": h, "nodes": None, **_point(suite, name, h, n_steps, log_dir, log_every)})
+        plan.append(_Planned({"h": t_end / n_steps, "nodes": None}, name, n_steps, f"h = {t_end / n_steps:.4g}"))
+    suite, points = _run_study(spec, params, {}, name, "h", plan, executor, progress, checkpoint, resume, log_dir,
+                               log_every)
     fit = _metrics.fit_order([p["h"] for p in points], [p["error"] for p in points])
-    return Study(suite, name, "h", points, fit, order, None)
+    return _finished(Study(suite, name, "h", points, fit, order, None), checkpoint)
 
 
 def converge_nodes(spec: SuiteSpec, params: dict, family: str, counts=None, progress: Callable | None = None,
-                   h: float | None = None, n_steps: int | None = None, log_dir=None, log_every: int | None = None) -> Study:
-    """Fixed h and steps (default: the spec's nodes study), every node count n in ``counts`` of a spectral family."""
+                   h: float | None = None, n_steps: int | None = None, log_dir=None, log_every: int | None = None,
+                   executor=None, checkpoint=None, resume=None) -> Study:
+    """Fixed h and steps (default: the spec's nodes study), every node count n in ``counts`` of a spectral family;
+    ``executor``, ``checkpoint`` and ``resume`` as in :func:`converge_h`."""
     fam = integrators.FAMILIES.get(family)
     if fam is None or not fam.varies_nodes:
         spectral = sorted(f for f, v in integrators.FAMILIES.items() if v.varies_nodes)
@@ -464,19 +607,16 @@ def converge_nodes(spec: SuiteSpec, params: dict, family: str, counts=None, prog
     h = setting.h if h is None else h
     n_steps = setting.n_steps if n_steps is None else n_steps
     counts = list(range(setting.nodes[0], setting.nodes[1] + 1) if counts is None else counts)
-    suite = spec.build(params) if h is None else spec.build(params, h=h)
-    points = []
-    for i, n in enumerate(counts):
-        if progress:
-            progress(i, len(counts), f"n = {n}")
-        point = _point(suite, f"{family}-{n}", suite.h, suite.n_steps if n_steps is None else n_steps, log_dir,
-                       log_every)
-        clear_compiled()  # each node count is compiled once and never reused
-        points.append({"h": suite.h, "nodes": int(n), **point})
+    built = {} if h is None else {"h": h}
+    suite = spec.build(params, **built)
+    steps = suite.n_steps if n_steps is None else n_steps
+    plan = [_Planned({"h": suite.h, "nodes": int(n)}, f"{family}-{n}", steps, f"n = {n}") for n in counts]
+    _, points = _run_study(spec, params, built, family, "nodes", plan, executor, progress, checkpoint, resume,
+                           log_dir, log_every)
     fit = _metrics.fit_rate([p["nodes"] for p in points], [p["error"] for p in points])
     rho = suite.info.get("rho")
     expected = 2 * np.log10(rho) if rho else None
-    return Study(suite, family, "nodes", points, fit, expected, rho)
+    return _finished(Study(suite, family, "nodes", points, fit, expected, rho), checkpoint)
 
 
 @dataclass

@@ -11,7 +11,8 @@ import math
 import os
 import sys
 import tempfile
-from contextlib import contextmanager
+from concurrent.futures import Executor
+from contextlib import ExitStack, contextmanager, nullcontext
 from pathlib import Path
 
 from rich.console import Console
@@ -81,16 +82,19 @@ def print_progress(i: int, total: int, label: str) -> None:
 
 @contextmanager
 def progress_bars():
-    """progress(name, done, total) drawing one transient bar per integrator on stderr, with the time left."""
+    """progress(name, done, total) drawing one transient bar per integrator on stderr, with the time left; the
+    bars are drawn from the first call, so that an error before it stays one line."""
     columns = (TextColumn("{task.description}"), BarColumn(), TextColumn("{task.completed}/{task.total}"),
                TimeElapsedColumn(), TimeRemainingColumn())
-    with Progress(*columns, console=err, transient=True) as bars:
-        tasks = {}
+    with ExitStack() as opened:
+        bars, tasks = [], {}
 
         def progress(name, done, total):
+            if not bars:
+                bars.append(opened.enter_context(Progress(*columns, console=err, transient=True)))
             if name not in tasks:
-                tasks[name] = bars.add_task(name, total=total)
-            bars.update(tasks[name], completed=done, total=total)
+                tasks[name] = bars[0].add_task(name, total=total)
+            bars[0].update(tasks[name], completed=done, total=total)
 
         yield progress
 
@@ -155,6 +159,71 @@ def json_parent(what: str) -> argparse.ArgumentParser:
     parent = argparse.ArgumentParser(add_help=False)
     parent.add_argument("--json", metavar="PATH", help=f"write {what} as JSON")
     return parent
+
+
+def cluster_parent() -> argparse.ArgumentParser:
+    """--workers and --scheduler: where a study's points run (default: one after the other, here)."""
+    parent = argparse.ArgumentParser(add_help=False)
+    where = parent.add_mutually_exclusive_group()
+    where.add_argument("--workers", type=int, metavar="N",
+                       help="run the points on a local Dask cluster of N worker processes, one thread each")
+    where.add_argument("--scheduler", metavar="ADDRESS",
+                       help="run the points on an existing Dask cluster, e.g. tcp://127.0.0.1:8786")
+    return parent
+
+
+# Each worker is one process with one thread: XLA's own thread pools would make N workers fight over the cores.
+WORKER_ENV = {"XLA_FLAGS": "--xla_cpu_multi_thread_eigen=false intra_op_parallelism_threads=1",
+              "OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
+# A task whose worker died is run again on another, this many times, before its point is a failed row.
+TASK_RETRIES = 2
+
+
+class _Deferred(Executor):
+    """An executor whose cluster is started (or reached) by its first task: whatever the study checks before
+    running anything (the family, the settings, a --resume file) is refused without a cluster, and a study
+    whose points are all resumed starts none."""
+
+    def __init__(self, start):
+        self._start, self._executor = start, None
+
+    def submit(self, fn, /, *args, **kwargs):
+        if self._executor is None:
+            self._executor = self._start()
+        return self._executor.submit(fn, *args, **kwargs)
+
+
+def cluster_executor(args):
+    """A context giving the executor of --workers or --scheduler (None without them); the client (and a local
+    cluster) close on exit.  A bad value is a UsageError before any point runs."""
+    if args.workers is None and args.scheduler is None:
+        return nullcontext()
+    if args.workers is not None and args.workers < 1:
+        raise UsageError(f"--workers must be >= 1, got {args.workers}")
+    try:
+        from distributed import Client, LocalCluster
+    except ImportError:
+        raise UsageError("--workers and --scheduler need Dask's distributed: pip install -e '.[cluster]'") from None
+
+    @contextmanager
+    def executor():
+        with ExitStack() as opened:
+            def start():
+                if args.workers is not None:
+                    cluster = opened.enter_context(LocalCluster(n_workers=args.workers, threads_per_worker=1,
+                                                                processes=True, dashboard_address=None,
+                                                                env=WORKER_ENV))
+                    client = opened.enter_context(Client(cluster))
+                else:
+                    try:
+                        client = opened.enter_context(Client(args.scheduler, timeout="10s"))
+                    except (OSError, TimeoutError, ValueError) as exc:
+                        raise UsageError(f"--scheduler {args.scheduler}: cannot connect ({exc})") from None
+                return client.get_executor(retries=TASK_RETRIES)
+
+            yield _Deferred(start)
+
+    return executor()
 
 
 def compile_cache_dir() -> Path:
