@@ -164,20 +164,31 @@ def headless(rrd: Path, rbl: Path, views=(), timeout: float = 180.0):
         raise RuntimeError(f"no Vulkan driver for a headless viewer ({MESA_ICD} missing; apt-get install "
                            "mesa-vulkan-drivers)")
     Viewer = _rerun().Viewer
-    port = _free_port()
-    proc = subprocess.Popen([rerun_executable(), "--headless", "--bind", "127.0.0.1", "--port", str(port), str(rrd),
-                             str(rbl)], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=viewer_env(),
-                            start_new_session=True)  # the rerun shim and its native child in one group
+
+    def start():
+        port = _free_port()
+        return port, subprocess.Popen([rerun_executable(), "--headless", "--bind", "127.0.0.1", "--port", str(port),
+                                       str(rrd), str(rbl)], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                                      env=viewer_env(), start_new_session=True)  # the shim and its child: one group
+
+    port, proc = start()
     try:
-        deadline, state = time.monotonic() + timeout, None
+        deadline, state, auto_since, restarted = time.monotonic() + timeout, None, None, False
         while time.monotonic() < deadline:
             if proc.poll() is not None:
                 raise RuntimeError(f"the headless viewer exited with {proc.returncode}")
             try:
                 client = Viewer.connect(f"rerun+http://127.0.0.1:{port}/proxy")
                 state = client.get_state()
-                if not state.loading and state.active_recording and {v.name for v in state.views} >= set(views):
+                loaded = not state.loading and state.active_recording
+                if loaded and {v.name for v in state.views} >= set(views):
                     break
+                # Now and then (under load) the viewer takes the blueprint before it knows the recording's
+                # application and keeps its automatic views for good; a fresh viewer then gets it right.
+                auto_since = (auto_since or time.monotonic()) if loaded and state.views else None
+                if auto_since and time.monotonic() - auto_since > 30 and not restarted:
+                    _end(proc)
+                    (port, proc), auto_since, restarted = start(), None, True
             except Exception as exc:  # noqa: BLE001 -- refused while the viewer starts
                 state = exc
             time.sleep(0.3)
@@ -185,10 +196,15 @@ def headless(rrd: Path, rbl: Path, views=(), timeout: float = 180.0):
             raise RuntimeError(f"the headless viewer was not ready in {timeout:.0f} s: {state}")
         yield client
     finally:
-        if proc.poll() is None:
-            os.killpg(proc.pid, signal.SIGTERM)
-            try:
-                proc.wait(10)
-            except subprocess.TimeoutExpired:
-                os.killpg(proc.pid, signal.SIGKILL)
-                proc.wait(10)
+        _end(proc)
+
+
+def _end(proc) -> None:
+    """End the viewer's process group (SIGTERM, then SIGKILL after 10 s)."""
+    if proc.poll() is None:
+        os.killpg(proc.pid, signal.SIGTERM)
+        try:
+            proc.wait(10)
+        except subprocess.TimeoutExpired:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait(10)
