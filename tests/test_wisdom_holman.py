@@ -133,12 +133,17 @@ def outer():
     return solar_system.make_outer(h=200.0)
 
 
-@pytest.mark.parametrize("make", [nbody.jacobi, nbody.democratic_heliocentric])
-def test_coordinates_round_trip_to_round_off_and_are_canonical(outer, make):
+def _in_coordinates(outer, make):
+    """The outer model's problem, its initial state (q, p) and that state in ``make``'s coordinates."""
     problem = outer.problems[1]
     q, p = (jnp.asarray(x) for x in outer.state0)
     coordinates = make(problem.gm)
-    Q, P = coordinates.from_inertial(q, p)
+    return problem, q, p, coordinates, *coordinates.from_inertial(q, p)
+
+
+@pytest.mark.parametrize("make", [nbody.jacobi, nbody.democratic_heliocentric])
+def test_coordinates_round_trip_to_round_off_and_are_canonical(outer, make):
+    _, q, p, coordinates, Q, P = _in_coordinates(outer, make)
     q1, p1 = coordinates.to_inertial(Q, P)
     assert np.max(np.abs(q1 - q)) <= 8 * EPS * np.abs(q).max()
     assert np.max(np.abs(p1 - p)) <= 8 * EPS * np.abs(p).max()
@@ -177,10 +182,7 @@ def _split_hamiltonian(problem, coordinates, Q, V):
 
 @pytest.mark.parametrize("make", [nbody.jacobi, nbody.democratic_heliocentric])
 def test_split_hamiltonian_sums_to_h_and_the_force_is_its_gradient(outer, make):
-    problem = outer.problems[1]
-    q, p = (jnp.asarray(x) for x in outer.state0)
-    coordinates = make(problem.gm)
-    Q, P = coordinates.from_inertial(q, p)
+    problem, q, p, coordinates, Q, P = _in_coordinates(outer, make)
     masses = SplittingMethod(tableaus.wisdom_holman(), coordinates.name)._masses(problem)[0]
     kepler_part, interaction = _split_hamiltonian(problem, coordinates, Q, P / masses[:, None])
     H = problem.hamiltonian(q, p)
